@@ -1,0 +1,36 @@
+"""Shared test helpers: where the real test data lives, and how its absence is handled.
+
+Tests that need ``../shared/data`` use the ``shared_data`` fixture. Where the
+folder is absent they are skipped with a visible reason, except when
+``CI=true``: CI always has the data, so there a missing folder is a failure.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+FIXTURES = Path(__file__).resolve().parent / "fixtures"
+
+
+def shared_data_dir() -> Path:
+    env = os.environ.get("USDRIG_TEST_DATA")
+    return Path(env) if env else ROOT.parent / "shared" / "data"
+
+
+def in_ci() -> bool:
+    return os.environ.get("CI", "").lower() in ("1", "true", "yes")
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    d = shared_data_dir()
+    if not (d / "meshes" / "manifest.json").is_file():
+        msg = f"shared test data not found at {d} (set USDRIG_TEST_DATA)"
+        if in_ci():
+            pytest.fail(msg + "; CI=true requires it")
+        pytest.skip(msg)
+    return d
