@@ -1,0 +1,52 @@
+"""Readers: one entry point per kind of input, dispatching on the file extension.
+
+The format layers (``gltf``, ``usd``, ``bvh``) know nothing of rigging; they
+return the arrays of :mod:`usdrig.scene` and :mod:`usdrig.motion`.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from usdrig.errors import InputError
+from usdrig.motion import Motion
+from usdrig.scene import Scene
+
+MODEL_EXTENSIONS = (".gltf", ".glb", ".usd", ".usda", ".usdc", ".usdz")
+MOTION_EXTENSIONS = (".bvh",)
+
+
+def _existing(path: str | os.PathLike[str], kinds: tuple[str, ...], what: str) -> Path:
+    p = Path(path)
+    if not p.exists():
+        raise InputError("file not found", file=p, hint="check the path and the current folder")
+    if p.is_dir():
+        raise InputError(f"is a folder, not a {what} file", file=p, hint="give a file path")
+    if p.suffix.lower() not in kinds:
+        raise InputError(
+            f"unknown {what} file extension {p.suffix or '(none)'!r}",
+            file=p,
+            hint=f"usdrig reads {', '.join(kinds)} {what} files",
+        )
+    return p
+
+
+def load_scene(path: str | os.PathLike[str]) -> Scene:
+    """Read a glTF/GLB or USD model into a :class:`usdrig.scene.Scene`."""
+    p = _existing(path, MODEL_EXTENSIONS, "model")
+    if p.suffix.lower() in (".gltf", ".glb"):
+        from usdrig.io.gltf import read_gltf
+
+        return read_gltf(p)
+    from usdrig.io.usd import read_usd
+
+    return read_usd(p)
+
+
+def load_motion(path: str | os.PathLike[str]) -> Motion:
+    """Read a BVH clip into a :class:`usdrig.motion.Motion`."""
+    p = _existing(path, MOTION_EXTENSIONS, "motion")
+    from usdrig.io.bvh import read_bvh
+
+    return read_bvh(p)

@@ -1,0 +1,271 @@
+"""The ``usdrig`` command line.
+
+Subcommands: ``inspect``, ``motion``, ``demo``. The bare form
+``usdrig IN MOTION OUT`` is the main job (rig a model and retarget a clip onto
+it). Errors a user can act on print one line and exit 2 (bad input) or 1; an
+unexpected failure prints one line asking for a report (``--debug`` or
+``USDRIG_DEBUG=1`` shows the traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from collections.abc import Sequence
+
+from usdrig import __version__
+from usdrig.errors import UsdrigError
+
+SUBCOMMANDS = ("inspect", "motion", "demo")
+
+MAIN_EPILOG = """\
+commands:
+  inspect MODEL          what a glTF/GLB/USD model holds (components, bbox, units)
+  motion IN.bvh OUT.usda convert a BVH clip to a UsdSkel Skeleton + SkelAnimation
+  demo --inputs DIR      write a procedural robot and walk, convert the walk
+
+examples:
+  usdrig inspect robot.glb --json
+  usdrig motion walk.bvh walk.usda --meters-per-unit 1
+  usdrig demo --inputs demo
+
+Run 'usdrig COMMAND --help' for a command's options.
+"""
+
+
+class Console:
+    """Progress and warnings on stderr; results on stdout."""
+
+    def __init__(self, quiet: bool = False) -> None:
+        self.quiet = quiet
+        self._t0 = time.perf_counter()
+
+    def progress(self, msg: str) -> None:
+        if not self.quiet:
+            dt = time.perf_counter() - self._t0
+            print(f"usdrig [{dt:6.2f}s] {msg}", file=sys.stderr, flush=True)
+
+    def warn(self, msg: str) -> None:
+        print(f"usdrig: warning: {msg}", file=sys.stderr, flush=True)
+
+
+def _parser_inspect(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "inspect",
+        help="describe a model file",
+        description="Describe a glTF/GLB or USD model: format, up axis, units, triangles, "
+        "components, bounding box, prims, and skins and animations already in the file.",
+        epilog="examples:\n  usdrig inspect BrainStem.glb\n"
+        "  usdrig inspect tractor.usda --components prims --json",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("model", help="a .gltf, .glb, .usd, .usda, .usdc or .usdz file")
+    p.add_argument(
+        "--components",
+        choices=("islands", "prims"),
+        default="islands",
+        help="islands: connected triangle sets after welding (default); "
+        "prims: one per glTF node primitive or USD Mesh prim",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _parser_motion(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "motion",
+        help="convert a BVH clip to UsdSkel",
+        description="Convert a BVH clip to a UsdSkel stage: a SkelRoot (the default prim) "
+        "holding a Skeleton and a bound SkelAnimation, one time code per frame at the clip's "
+        "rate. The format is chosen by the extension (.usda text, .usdc/.usd binary).",
+        epilog="examples:\n  usdrig motion walk.bvh walk.usda\n"
+        "  usdrig motion walk.bvh walk.usdc --meters-per-unit 1      # centimetres to metres\n"
+        "  usdrig motion zombie.bvh zombie.usda --motion-up-axis Z --up-axis Y",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("bvh", help="input .bvh clip")
+    p.add_argument("out", help="output .usda, .usdc or .usd")
+    p.add_argument(
+        "--motion-up-axis",
+        choices=("Y", "Z"),
+        default="Y",
+        help="up axis the clip was recorded in (default Y, the BVH convention)",
+    )
+    p.add_argument(
+        "--motion-meters-per-unit",
+        type=_positive_float,
+        default=0.01,
+        metavar="M",
+        help="size of one clip unit in metres (default 0.01: centimetres)",
+    )
+    p.add_argument(
+        "--up-axis",
+        choices=("Y", "Z"),
+        default=None,
+        help="stage up axis (default: the clip's); the skeleton is rotated to match",
+    )
+    p.add_argument(
+        "--meters-per-unit",
+        type=_positive_float,
+        default=None,
+        metavar="M",
+        help="stage metres per unit (default: the clip's); translations are rescaled",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+
+
+def _parser_demo(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "demo",
+        help="write a procedural robot and walk, and convert the walk",
+        description="Write the embedded procedural inputs (a multi-part robot robot.glb and "
+        "a walk walk.bvh) into a folder, inspect the robot and convert the walk to walk.usda "
+        "with 'usdrig motion'.",
+        epilog="example:\n  usdrig demo --inputs demo",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--inputs",
+        default="usdrig-demo",
+        metavar="DIR",
+        help="folder to write robot.glb, walk.bvh and walk.usda into (default usdrig-demo)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (v > 0 and v < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a positive number: {text!r}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="usdrig",
+        usage="usdrig [-h] [--version] COMMAND ...\n       usdrig IN MOTION OUT",
+        description="Automatic rigging and animation of multi-part 3D models, written as "
+        "UsdSkel.",
+        epilog=MAIN_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=f"usdrig {__version__}")
+    parser.add_argument(
+        "--debug", action="store_true", help="show a traceback on unexpected errors"
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    _parser_inspect(sub)
+    _parser_motion(sub)
+    _parser_demo(sub)
+    return parser
+
+
+def cmd_inspect(args: argparse.Namespace) -> int:
+    from usdrig.report import format_report, inspect_model
+
+    rep = inspect_model(args.model, args.components)
+    if args.json:
+        print(json.dumps(rep, indent=1, sort_keys=True))
+    else:
+        print(format_report(rep))
+    return 0
+
+
+def cmd_motion(args: argparse.Namespace) -> int:
+    from usdrig.motion_stage import MotionOptions, write_motion
+
+    con = Console(args.quiet)
+    con.progress(f"reading {args.bvh}")
+    opts = MotionOptions(
+        motion_up_axis=args.motion_up_axis,
+        motion_meters_per_unit=args.motion_meters_per_unit,
+        up_axis=args.up_axis,
+        meters_per_unit=args.meters_per_unit,
+    )
+    res = write_motion(args.bvh, args.out, opts, progress=con.progress)
+    for w in res.warnings:
+        con.warn(w)
+    con.progress(
+        f"wrote {args.out}: {len(res.joints)} joints, {res.frames} frames at "
+        f"{res.fps:g} fps, {len(res.warnings)} warnings"
+    )
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from usdrig.demo import write_demo_inputs
+    from usdrig.motion_stage import write_motion
+    from usdrig.report import inspect_model
+
+    con = Console(args.quiet)
+    os.makedirs(args.inputs, exist_ok=True)
+    robot, walk = write_demo_inputs(args.inputs)
+    con.progress(f"wrote {robot} and {walk}")
+    rep = inspect_model(robot)
+    con.progress(
+        f"{robot}: {rep['components']} components, {rep['triangles']} triangles, "
+        f"height {rep['bbox_size'][1]:.3g} m"
+    )
+    out = os.path.join(args.inputs, "walk.usda")
+    res = write_motion(walk, out, progress=con.progress)
+    for w in res.warnings:
+        con.warn(w)
+    print(out)
+    con.progress(f"wrote {out}: {len(res.joints)} joints, {res.frames} frames at {res.fps:g} fps")
+    return 0
+
+
+def cmd_main_job(argv: Sequence[str]) -> int:
+    from usdrig.errors import InputError
+
+    if len(argv) != 3:
+        raise InputError(
+            f"expected IN MOTION OUT, got {len(argv)} argument(s)",
+            hint="see 'usdrig --help' for the commands",
+        )
+    raise UsdrigError(
+        "the main job (rig IN and retarget MOTION onto it) is not in this version yet",
+        hint="convert the clip alone with 'usdrig motion MOTION OUT'",
+    )
+
+
+COMMANDS = {"inspect": cmd_inspect, "motion": cmd_motion, "demo": cmd_demo}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv or os.environ.get("USDRIG_DEBUG") == "1"
+    try:
+        first = next((a for a in argv if not a.startswith("-")), None)
+        if first is not None and first not in SUBCOMMANDS:
+            return cmd_main_job([a for a in argv if a != "--debug"])
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if args.command is None:
+            parser.print_help()
+            return 0
+        return COMMANDS[args.command](args)
+    except UsdrigError as err:
+        print(f"usdrig: error: {err.one_line()}", file=sys.stderr)
+        return err.exit_code
+    except KeyboardInterrupt:
+        print("usdrig: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # a bug, not bad input
+        if debug:
+            raise
+        print(
+            f"usdrig: internal error: {type(exc).__name__}: {exc}; "
+            "rerun with --debug and report it",
+            file=sys.stderr,
+        )
+        return 3
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
