@@ -149,8 +149,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="usdrig",
         usage="usdrig [-h] [--version] COMMAND ...\n       usdrig IN MOTION OUT",
-        description="Automatic rigging and animation of multi-part 3D models, written as "
-        "UsdSkel.",
+        description="Automatic rigging and animation of multi-part 3D models, written as UsdSkel.",
         epilog=MAIN_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )

@@ -138,9 +138,7 @@ def motion_to_stage(motion: Motion, options: MotionOptions | None = None) -> Mot
     sk = motion.skeleton
     joints = usdskel.joint_paths(sk.names, sk.parents)
     t, q, s, rest_t = retime_and_place(motion, options)
-    bind, rest = rest_pose_matrices(
-        sk.parents, rest_t, axis_conversion(options.motion_up_axis, up)
-    )
+    bind, rest = rest_pose_matrices(sk.parents, rest_t, axis_conversion(options.motion_up_axis, up))
     skel_path = f"{root}/Skeleton"
     anim_path = f"{skel_path}/Animation"
     skel = usdskel.author_skeleton(stage, skel_path, joints, bind, rest, list(sk.names))

@@ -74,9 +74,7 @@ def check_output_path(path: str | os.PathLike[str]) -> Path:
         )
     parent = p.parent if str(p.parent) else Path(".")
     if not parent.is_dir():
-        raise OutputError(
-            "output folder does not exist", file=p, hint=f"create {parent} first"
-        )
+        raise OutputError("output folder does not exist", file=p, hint=f"create {parent} first")
     return p
 
 

@@ -1,0 +1,130 @@
+"""The command line: help, exit codes, one-line errors, no partial outputs."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from usdrig.cli import main
+
+
+def run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "usdrig", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=300,
+    )
+
+
+@pytest.mark.parametrize("cmd", [[], ["inspect"], ["motion"], ["demo"]])
+def test_help_everywhere_with_examples(cmd: list[str], capsys) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main([*cmd, "--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert "usage: usdrig" in out
+    assert "example" in out
+
+
+def test_console_script_entry_point_resolves() -> None:
+    from importlib.metadata import entry_points
+
+    (ep,) = [e for e in entry_points(group="console_scripts") if e.name == "usdrig"]
+    assert ep.load() is main
+
+
+def test_version(capsys) -> None:
+    with pytest.raises(SystemExit):
+        main(["--version"])
+    assert capsys.readouterr().out.startswith("usdrig ")
+
+
+@pytest.mark.parametrize(
+    ("args", "pattern"),
+    [
+        (["inspect", "{d}/nope.glb"], "nope.glb: file not found; check the path"),
+        (["inspect", "{d}/model.obj"], "unknown model file extension '.obj'"),
+        (["motion", "{d}/nope.bvh", "{d}/out.usda"], "nope.bvh: file not found"),
+        (["motion", "{d}/clip.txt", "{d}/out.usda"], "unknown motion file extension '.txt'"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2(tmp_path: Path, args, pattern, capsys) -> None:
+    (tmp_path / "model.obj").write_text("v 0 0 0\n")
+    (tmp_path / "clip.txt").write_text("HIERARCHY\n")
+    code = main([a.format(d=tmp_path) for a in args])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1, err
+    assert err.startswith("usdrig: error: ")
+    assert pattern in err
+    assert "Traceback" not in err
+    assert not (tmp_path / "out.usda").exists()
+
+
+def test_main_form_is_reserved(tmp_path: Path, capsys) -> None:
+    code = main(["in.glb", "walk.bvh", "out.usda"])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert "usdrig motion" in err
+
+
+def test_motion_command_writes_stage_and_reports(tmp_path: Path) -> None:
+    from test_motion_stage import TWO_JOINTS
+
+    bvh = tmp_path / "walk.bvh"
+    bvh.write_text(TWO_JOINTS)
+    before = bvh.read_bytes()
+    res = run("motion", str(bvh), str(tmp_path / "walk.usda"), "--meters-per-unit", "1")
+    assert res.returncode == 0, res.stderr
+    assert "2 joints, 3 frames at 25 fps" in res.stderr
+    assert (tmp_path / "walk.usda").read_text().startswith("#usda 1.0")
+    assert bvh.read_bytes() == before  # inputs are never modified
+    quiet = run("motion", str(bvh), str(tmp_path / "q.usda"), "--quiet")
+    assert quiet.returncode == 0 and quiet.stderr == ""
+
+
+def test_bvh_syntax_error_via_cli(tmp_path: Path) -> None:
+    bvh = tmp_path / "broken.bvh"
+    bvh.write_text("HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 zero\n}\n")
+    res = run("motion", str(bvh), str(tmp_path / "out.usda"))
+    assert res.returncode == 2
+    assert "broken.bvh: line 4" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "out.usda").exists()
+
+
+def test_inspect_json_on_demo_robot(tmp_path: Path) -> None:
+    from usdrig.demo import write_demo_inputs
+
+    robot, _ = write_demo_inputs(tmp_path)
+    res = run("inspect", str(robot), "--json")
+    assert res.returncode == 0, res.stderr
+    rep = json.loads(res.stdout)
+    for key in (
+        "triangles",
+        "components",
+        "bbox_min",
+        "bbox_max",
+        "up_axis",
+        "meters_per_unit",
+        "warnings",
+    ):
+        assert key in rep
+    assert rep["components"] >= 15
+    assert rep["up_axis"] == "Y" and rep["meters_per_unit"] == 1.0
+
+
+def test_demo_command(tmp_path: Path) -> None:
+    from usdrig.validate import errors, validate_file
+
+    res = run("demo", "--inputs", str(tmp_path / "demo"))
+    assert res.returncode == 0, res.stderr
+    for name in ("robot.glb", "walk.bvh", "walk.usda"):
+        assert (tmp_path / "demo" / name).is_file()
+    assert errors(validate_file(tmp_path / "demo" / "walk.usda")) == []
