@@ -49,7 +49,7 @@ def joint_world_positions(path: Path) -> tuple[list[str], np.ndarray]:
     out = []
     for t in range(start, end + 1):
         xf = UsdGeom.XformCache(t)
-        mats = query.ComputeJointWorldTransforms(xf, t)
+        mats = query.ComputeJointWorldTransforms(xf)  # time comes from the cache
         out.append([[m[3][0], m[3][1], m[3][2]] for m in mats])
     return list(query.GetJointOrder()), np.asarray(out)
 

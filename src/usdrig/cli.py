@@ -179,7 +179,6 @@ def cmd_motion(args: argparse.Namespace) -> int:
     from usdrig.motion_stage import MotionOptions, write_motion
 
     con = Console(args.quiet)
-    con.progress(f"reading {args.bvh}")
     opts = MotionOptions(
         motion_up_axis=args.motion_up_axis,
         motion_meters_per_unit=args.motion_meters_per_unit,

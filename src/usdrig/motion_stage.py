@@ -184,7 +184,7 @@ def write_motion(
     say = progress or (lambda _msg: None)
     check_output_path(out_path)  # fail on a bad target before parsing a long clip
     motion = load_motion(bvh_path)
-    say(f"read {motion.skeleton.n_joints} joints, {motion.n_frames} frames")
+    say(f"read {bvh_path}: {motion.skeleton.n_joints} joints, {motion.n_frames} frames")
     result = motion_to_stage(motion, options)
     say("authored Skeleton and SkelAnimation")
     save_stage(result.stage, out_path)
