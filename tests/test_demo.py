@@ -8,6 +8,7 @@ import re
 import struct
 from pathlib import Path
 
+import bvhio  # a test dependency: an independent BVH reader
 import networkx as nx
 import numpy as np
 import pygltflib
@@ -17,8 +18,6 @@ from scipy.spatial.transform import Rotation
 
 from usdrig import demo
 from usdrig.errors import OutputError
-
-bvhio = pytest.importorskip("bvhio")
 
 # Parts that touch, for the centre and the left side; the right side mirrors the left.
 CONTACTS_CENTRE_LEFT = {
@@ -200,8 +199,9 @@ def test_robot_size_orientation_and_sides(parts: dict[str, trimesh.Trimesh]) -> 
 
 
 def test_robot_reads_into_one_component_per_part(tmp_path: Path, glb: bytes) -> None:
-    gltf_reader = pytest.importorskip("usdrig.io.gltf")
-    components = pytest.importorskip("usdrig.components")
+    from usdrig import components
+    from usdrig.io import gltf as gltf_reader
+
     path = tmp_path / "robot.glb"
     path.write_bytes(glb)
     model = components.split(gltf_reader.read_gltf(path), mode="islands")
@@ -367,8 +367,9 @@ def test_walk_loops(walk_text: str) -> None:
 
 
 def test_walk_parses_with_usdrig_reader(walk_text: str, walk) -> None:
-    bvh = pytest.importorskip("usdrig.io.bvh")
-    motion_mod = pytest.importorskip("usdrig.motion")
+    from usdrig import motion as motion_mod
+    from usdrig.io import bvh
+
     motion = bvh.parse_bvh(walk_text, "walk.bvh")
     assert motion.n_frames == 60
     assert motion.frame_time == pytest.approx(1 / 30, rel=1e-6)

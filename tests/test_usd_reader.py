@@ -595,9 +595,8 @@ def test_manifest_counts(shared_data, file):
 
 @pytest.mark.parametrize("file", MANIFEST_USD)
 def test_manifest_parts(shared_data, file):
-    components = pytest.importorskip(
-        "usdrig.components", reason="usdrig.components (islands labelling) is not there yet"
-    )
+    from usdrig import components
+
     entry = manifest_entry(shared_data, file)
     model = components.split(read_usd(shared_data / file), "islands")
     assert model.n_components == entry["parts"]
