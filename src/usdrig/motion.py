@@ -9,8 +9,8 @@ Convention (shared by bvhio, pybvh and bvh-toolbox, and by the expected values
 in ``../shared/data/motion/expected.json``): a position channel *replaces* the
 matching component of the joint's OFFSET; Euler angles are in degrees and are
 applied intrinsically in the order the CHANNELS line lists them; a joint's
-local transform is translation then rotation, whatever order its channels are
-listed in.
+local transform is translate * rotate * scale, whatever order its channels
+are listed in.
 """
 
 from __future__ import annotations
