@@ -1,0 +1,973 @@
+"""Read glTF 2.0 (``.gltf`` with external or data-URI buffers, and ``.glb``) into a Scene.
+
+The reader is a short pipeline, one method per pass of :class:`_Reader`:
+
+1. load the document (GLB container or JSON text) and check ``asset.version``;
+2. check ``extensionsRequired`` against what this reader can honour;
+3. walk the default scene's node forest and compose world matrices;
+4. decode every triangle primitive of every mesh node (and of every
+   ``EXT_mesh_gpu_instancing`` instance) and move it to world space;
+5. check texture images (a missing file is a warning, never a failure);
+6. assemble the :class:`~usdrig.scene.Scene`.
+
+Accessors are decoded here with numpy (component type, ``normalized``,
+``byteStride``, sparse substitution); JSON is read with the standard library so
+that every malformed value is reported as a :class:`~usdrig.errors.GltfError`
+naming the JSON location, e.g. ``accessors[5]`` or
+``meshes[2].primitives[0].attributes.POSITION``.
+
+Prim paths
+----------
+One prim per use of a primitive by a node of the default scene, so a mesh used
+by three nodes gives three prims:
+
+``nodes[3]:Body/primitives[0]``
+    node index, ``:`` and the node name (left out with its colon when the
+    node has no name), then the primitive's index in the node's mesh.
+``nodes[3]:Body/instances[7]/primitives[0]``
+    the same for instance 7 of a node with ``EXT_mesh_gpu_instancing``.
+
+The node index makes every path unique; the name makes it readable.
+
+Conventions
+-----------
+* World transforms are the node hierarchy's matrices (``matrix`` or TRS,
+  rotations normalised) applied to POSITION in float64. The mesh node's own
+  transform is applied to skinned meshes too, and skins are ignored: this is
+  the frame ``trimesh.load(path, force="scene")`` returns.
+* A transform with negative determinant mirrors the mesh; two indices of each
+  of its triangles are swapped so that triangles stay outward facing.
+* Triangle strips and fans are expanded as the glTF specification defines.
+  Strip triangles that repeat an index are dropped (with a warning): they are
+  how exporters join strips, have no area, and would glue separate strips into
+  one component. Degenerate triangles of TRIANGLES primitives are kept.
+* Points and lines primitives, and primitives without POSITION, are skipped
+  with a warning.
+* ``Scene.up_axis`` is ``"Y"`` and ``Scene.meters_per_unit`` is 1.0, as the
+  glTF specification fixes them.
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import json
+import math
+import os
+import struct
+from pathlib import Path
+from typing import Any
+from urllib.parse import unquote, unquote_to_bytes
+
+import numpy as np
+
+from usdrig.errors import GltfError
+from usdrig.scene import PrimInfo, Scene
+
+__all__ = ["read_gltf"]
+
+_GLB_MAGIC = b"glTF"
+_GLB_HEADER = 12
+_CHUNK_HEADER = 8
+_CHUNK_JSON = 0x4E4F534A
+_CHUNK_BIN = 0x004E4942
+
+_COMPONENT_DTYPES: dict[int, np.dtype] = {
+    5120: np.dtype("i1"),
+    5121: np.dtype("u1"),
+    5122: np.dtype("<i2"),
+    5123: np.dtype("<u2"),
+    5125: np.dtype("<u4"),
+    5126: np.dtype("<f4"),
+}
+# Matrix types never hold anything this reader needs, and their column padding
+# for 1- and 2-byte components would need its own decoder, so they are refused.
+_TYPE_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}
+# glTF 2.0 section 3.11: normalized integers map c to max(c / (2^(b-1) - 1), -1)
+# for signed and c / (2^b - 1) for unsigned b-bit components.
+_NORMALIZE_DIVISOR = {5120: 127.0, 5121: 255.0, 5122: 32767.0, 5123: 65535.0}
+_INDEX_TYPES = (5121, 5123, 5125)
+# 2^24 elements: far beyond any sparse-only accessor in real files (the
+# largest test model has 61k vertices), yet small enough to allocate.
+_MAX_DATALESS_COUNT = 1 << 24
+_TRIANGLES, _STRIP, _FAN = 4, 5, 6
+_MODE_NAMES = {
+    0: "POINTS",
+    1: "LINES",
+    2: "LINE_LOOP",
+    3: "LINE_STRIP",
+    4: "TRIANGLES",
+    5: "TRIANGLE_STRIP",
+    6: "TRIANGLE_FAN",
+}
+
+_DRACO = "KHR_draco_mesh_compression"
+_INSTANCING = "EXT_mesh_gpu_instancing"
+_MESHOPT = ("EXT_meshopt_compression", "KHR_meshopt_compression")
+_DRACO_HINT = "install the decoder with pip install 'usdrig[draco]'"
+_MESHOPT_HINT = (
+    "decompress it first, e.g. gltfpack -i in.glb -o out.glb -noq, "
+    "or gltf-transform copy in.glb out.glb"
+)
+# Extensions that this reader implements, or that change only appearance,
+# lights or metadata and so nothing in a Scene. Any other required extension is
+# refused rather than guessed at.
+_HONOURED_EXTENSIONS = frozenset(
+    {
+        _DRACO,
+        _INSTANCING,
+        "KHR_mesh_quantization",
+        "KHR_texture_transform",
+        "KHR_texture_basisu",
+        "EXT_texture_webp",
+        "EXT_texture_avif",
+        "MSFT_texture_dds",
+        "KHR_lights_punctual",
+        "EXT_lights_image_based",
+        "KHR_xmp_json_ld",
+        "KHR_animation_pointer",
+    }
+)
+_HONOURED_PREFIXES = ("KHR_materials_",)
+
+_MISSING: Any = object()
+_EXPECTED = {
+    int: "a non-negative integer",
+    str: "a string",
+    dict: "a JSON object",
+    list: "an array",
+    bool: "a boolean",
+}
+
+
+def read_gltf(path: str | os.PathLike[str]) -> Scene:
+    """Read a glTF 2.0 file into a world-space triangle soup.
+
+    Parameters
+    ----------
+    path : str or path-like
+        A ``.gltf`` (JSON, with external or data-URI buffers) or ``.glb`` file.
+        The container is recognised by its first bytes, not by its suffix.
+
+    Returns
+    -------
+    Scene
+        ``points`` (P, 3) float64 world positions, ``triangles`` (T, 3) int64,
+        ``tri_prim`` (T,) int64 into ``prims`` (one prim per node use of a
+        primitive, see the module docstring for the path format),
+        ``up_axis="Y"``, ``meters_per_unit=1.0``, ``format`` ``"gltf"`` or
+        ``"glb"``, ``warnings`` and ``info`` with the keys ``nodes``,
+        ``meshes``, ``primitives``, ``mesh_nodes``, ``skins``, ``joints``,
+        ``animations``, ``materials``, ``images`` and ``generator``.
+
+    Raises
+    ------
+    GltfError
+        On a missing or malformed file, or an unsupported required extension;
+        the message is one line naming the file and the JSON location.
+    """
+    return _Reader(Path(path)).read()
+
+
+def _quat_matrix(q: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation of a unit quaternion given as (x, y, z, w)."""
+    x, y, z, w = q
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def _quat_matrices(q: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) rotations of (N, 4) unit quaternions given as (x, y, z, w)."""
+    x, y, z, w = q.T
+    r = np.empty((q.shape[0], 3, 3))
+    r[:, 0, 0] = 1 - 2 * (y * y + z * z)
+    r[:, 0, 1] = 2 * (x * y - z * w)
+    r[:, 0, 2] = 2 * (x * z + y * w)
+    r[:, 1, 0] = 2 * (x * y + z * w)
+    r[:, 1, 1] = 1 - 2 * (x * x + z * z)
+    r[:, 1, 2] = 2 * (y * z - x * w)
+    r[:, 2, 0] = 2 * (x * z - y * w)
+    r[:, 2, 1] = 2 * (y * z + x * w)
+    r[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    return r
+
+
+class _Reader:
+    """State of one read: the document, its buffers and decoded accessors."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.file = str(path)
+        self.doc: dict = {}
+        self.glb_bin: memoryview | None = None
+        self.format = "gltf"
+        self.warnings: list[str] = []
+        self._tables: dict[str, list[dict]] = {}
+        self._buffers: dict[int, memoryview] = {}
+        self._accessors: dict[int, np.ndarray] = {}
+        self._finite_checked: set[int] = set()
+        self._geometry: dict[tuple[int, int], tuple[np.ndarray, np.ndarray] | None] = {}
+
+    # -- errors and typed JSON access ------------------------------------------------
+
+    def error(self, what: str, where: str | None = None, hint: str | None = None) -> GltfError:
+        return GltfError(what, file=self.file, where=where, hint=hint)
+
+    def field(self, obj: dict, key: str, where: str, kind: type, default: Any = _MISSING) -> Any:
+        """``obj[key]`` checked to be of JSON type ``kind`` (int means a non-negative int)."""
+        if key not in obj:
+            if default is _MISSING:
+                raise self.error(f"required property {key!r} is missing", where)
+            return default
+        value = obj[key]
+        if kind is int:
+            # type() rather than isinstance(): JSON true is not an index.
+            ok = type(value) is int and value >= 0
+        else:
+            ok = isinstance(value, kind)
+        if not ok:
+            expected = _EXPECTED[kind]
+            raise self.error(f"{key} must be {expected}, got {json.dumps(value)[:40]}", where)
+        return value
+
+    def numbers(self, obj: dict, key: str, where: str, n: int, default: Any) -> np.ndarray:
+        """(n,) float64 from an array of n finite numbers, or ``default``."""
+        values = self.field(obj, key, where, list, None)
+        if values is None:
+            return np.asarray(default, dtype=np.float64)
+        if len(values) != n or not all(_finite_number(v) for v in values):
+            raise self.error(f"{key} must be an array of {n} finite numbers", where)
+        return np.asarray(values, dtype=np.float64)
+
+    def table(self, name: str) -> list[dict]:
+        """A top-level array of objects (``accessors``, ``nodes``...), empty if absent."""
+        if name not in self._tables:
+            items = self.field(self.doc, name, name, list, [])
+            for i, item in enumerate(items):
+                if not isinstance(item, dict):
+                    raise self.error("is not a JSON object", f"{name}[{i}]")
+            self._tables[name] = items
+        return self._tables[name]
+
+    def index(self, obj: dict, key: str, where: str, table: str) -> int:
+        """``obj[key]`` checked to be a valid index into the top-level array ``table``."""
+        if key not in obj:
+            raise self.error(f"required property {key!r} is missing", where)
+        return self.index_value(obj[key], f"{where}.{key}", table)
+
+    def index_value(self, i: Any, where: str, table: str) -> int:
+        """``i`` checked to be a valid index into the top-level array ``table``."""
+        if type(i) is not int or i < 0:
+            raise self.error(f"must be an index into {table}, got {json.dumps(i)[:40]}", where)
+        n = len(self.table(table))
+        if i >= n:
+            raise self.error(f"{table} index {i} out of range (the file has {n} {table})", where)
+        return i
+
+    def extensions(self, obj: dict, where: str) -> dict:
+        return self.field(obj, "extensions", where, dict, {})
+
+    # -- pass 1: document ------------------------------------------------------------
+
+    def load_document(self) -> None:
+        try:
+            raw = self.path.read_bytes()
+        except FileNotFoundError:
+            raise self.error("file not found", hint="check the path") from None
+        except OSError as e:
+            raise self.error(f"cannot read the file ({e.strerror or e})") from None
+        if raw[:4] == _GLB_MAGIC:
+            self.format = "glb"
+            text, where = self.split_glb(raw), "JSON chunk"
+        elif self.path.suffix.lower() == ".glb":
+            raise self.error(
+                f"bad GLB magic {raw[:4]!r}, expected b'glTF'",
+                hint="the file is not a GLB; check that it is not truncated or another format",
+            )
+        else:
+            text, where = raw, None
+        try:
+            self.doc = json.loads(text.decode("utf-8-sig"))
+        except UnicodeDecodeError as e:
+            raise self.error(f"JSON is not UTF-8 (byte {e.start})", where) from None
+        except RecursionError:
+            raise self.error("JSON nested too deeply", where) from None
+        except json.JSONDecodeError as e:
+            at = f"line {e.lineno} column {e.colno}"
+            raise self.error(
+                f"broken JSON: {e.msg}",
+                f"{where} {at}" if where else at,
+                hint="the file is truncated or hand-edited; re-export it",
+            ) from None
+        if not isinstance(self.doc, dict):
+            raise self.error("the JSON top level is not an object", where)
+        asset = self.field(self.doc, "asset", "asset", dict)
+        version = self.field(asset, "version", "asset", str)
+        if version.split(".")[0] != "2":
+            raise self.error(
+                f"glTF version {version} is not supported, only 2.x",
+                "asset.version",
+                hint="convert the file to glTF 2.0 (e.g. with gltf-pipeline or Blender)",
+            )
+        min_version = self.field(asset, "minVersion", "asset", str, "2.0")
+        if min_version not in ("2", "2.0"):
+            raise self.error(
+                f"the file needs a glTF {min_version} reader, this one reads 2.0",
+                "asset.minVersion",
+            )
+
+    def split_glb(self, raw: bytes) -> bytes:
+        """Return the JSON chunk of a GLB container and keep its BIN chunk."""
+        size = len(raw)
+        if size < _GLB_HEADER:
+            raise self.error(f"truncated GLB: {size} bytes, the header alone needs 12")
+        _, version, length = struct.unpack_from("<4sII", raw)
+        if version != 2:
+            raise self.error(
+                f"GLB container version {version} is not supported, only 2",
+                hint="convert the file to glTF 2.0 (e.g. with gltf-pipeline or Blender)",
+            )
+        if length > size:
+            raise self.error(
+                f"truncated GLB: header declares {length} bytes, the file has {size}",
+                hint="the download or copy was cut short; fetch the file again",
+            )
+        if length < size:
+            self.warnings.append(f"GLB: {size - length} bytes after the declared end ignored")
+        json_chunk: bytes | None = None
+        offset, n_chunk = _GLB_HEADER, 0
+        # Every pass consumes at least the 8-byte chunk header, so this ends.
+        while offset < length:
+            where = f"GLB chunk {n_chunk} at byte {offset}"
+            if offset + _CHUNK_HEADER > length:
+                raise self.error("truncated GLB: chunk header cut off", where)
+            chunk_len, chunk_type = struct.unpack_from("<II", raw, offset)
+            start = offset + _CHUNK_HEADER
+            if start + chunk_len > length:
+                raise self.error(
+                    f"truncated GLB: chunk declares {chunk_len} bytes, "
+                    f"only {length - start} remain",
+                    where,
+                )
+            if n_chunk == 0 and chunk_type != _CHUNK_JSON:
+                raise self.error("the first GLB chunk is not JSON", where)
+            if n_chunk == 0:
+                json_chunk = raw[start : start + chunk_len]
+            elif n_chunk == 1 and chunk_type == _CHUNK_BIN:
+                self.glb_bin = memoryview(raw)[start : start + chunk_len]
+            # Chunks of other types are to be ignored (glTF 2.0 section 4.4.3.3).
+            offset, n_chunk = start + chunk_len, n_chunk + 1
+        if json_chunk is None:
+            raise self.error("GLB has no JSON chunk")
+        return json_chunk
+
+    # -- pass 2: extensions ----------------------------------------------------------
+
+    def check_extensions(self) -> None:
+        required = self.field(self.doc, "extensionsRequired", "extensionsRequired", list, [])
+        for i, name in enumerate(required):
+            where = f"extensionsRequired[{i}]"
+            if not isinstance(name, str):
+                raise self.error("extension names must be strings", where)
+            if name in _MESHOPT:
+                raise self.error(
+                    f"{name} is not supported (meshopt-compressed buffers)",
+                    where,
+                    hint=_MESHOPT_HINT,
+                )
+            if name == _DRACO and not _have_draco():
+                raise self.error(
+                    f"{name}: the file is Draco-compressed and DracoPy is not installed",
+                    where,
+                    hint=_DRACO_HINT,
+                )
+            if name not in _HONOURED_EXTENSIONS and not name.startswith(_HONOURED_PREFIXES):
+                raise self.error(
+                    f"the file requires extension {name}, which usdrig cannot read",
+                    where,
+                    hint="re-export the file without it",
+                )
+
+    # -- buffers and accessors -------------------------------------------------------
+
+    def buffer(self, i: int) -> memoryview:
+        if i in self._buffers:
+            return self._buffers[i]
+        where = f"buffers[{i}]"
+        buf = self.table("buffers")[i]
+        length = self.field(buf, "byteLength", where, int)
+        uri = self.field(buf, "uri", where, str, None)
+        if uri is None:
+            if i != 0 or self.glb_bin is None:
+                raise self.error("buffer has no uri and there is no GLB binary chunk", where)
+            data: bytes | memoryview = self.glb_bin
+        elif uri.startswith("data:"):
+            head, comma, payload = uri.partition(",")
+            if not comma:
+                raise self.error("malformed data URI (no comma)", f"{where}.uri")
+            try:
+                if head.endswith(";base64"):
+                    data = base64.b64decode(payload, validate=True)
+                else:
+                    data = unquote_to_bytes(payload)
+            except (binascii.Error, ValueError):
+                raise self.error("data URI is not valid base64", f"{where}.uri") from None
+        elif "://" in uri:
+            raise self.error(
+                f"remote buffer {uri!r} is not fetched",
+                f"{where}.uri",
+                hint="download it and refer to it by a relative path",
+            )
+        else:
+            file = self.path.parent / unquote(uri)
+            try:
+                data = file.read_bytes()
+            except FileNotFoundError:
+                raise self.error(
+                    f"buffer file {uri!r} not found next to the glTF file",
+                    f"{where}.uri",
+                    hint="put the .bin file next to the .gltf, or use a .glb",
+                ) from None
+            except OSError as e:
+                raise self.error(
+                    f"cannot read buffer file {uri!r} ({e.strerror or e})", f"{where}.uri"
+                ) from None
+        if len(data) < length:
+            raise self.error(
+                f"buffer holds {len(data)} bytes but byteLength declares {length}",
+                where,
+                hint="the file is truncated; fetch or export it again",
+            )
+        view = memoryview(data)[:length]
+        self._buffers[i] = view
+        return view
+
+    def buffer_view(self, i: int) -> tuple[memoryview, int | None]:
+        """Bytes of ``bufferViews[i]`` and its byteStride (None if tightly packed)."""
+        where = f"bufferViews[{i}]"
+        bv = self.table("bufferViews")[i]
+        for name in _MESHOPT:
+            if name in self.extensions(bv, where):
+                raise self.error(
+                    f"{name} is not supported (meshopt-compressed buffer view)",
+                    where,
+                    hint=_MESHOPT_HINT,
+                )
+        b = self.index(bv, "buffer", where, "buffers")
+        offset = self.field(bv, "byteOffset", where, int, 0)
+        length = self.field(bv, "byteLength", where, int)
+        stride = self.field(bv, "byteStride", where, int, None)
+        if stride == 0:
+            raise self.error("byteStride must be at least 4", where)
+        data = self.buffer(b)
+        if offset + length > len(data):
+            raise self.error(
+                f"bytes {offset}..{offset + length} are outside buffers[{b}] ({len(data)} bytes)",
+                where,
+            )
+        return data[offset : offset + length], stride
+
+    def block(
+        self,
+        bv: int,
+        offset: int,
+        count: int,
+        dtype: np.dtype,
+        width: int,
+        stride: int | None,
+        where: str,
+    ) -> np.ndarray:
+        """(count, width) elements read from a buffer view, range-checked."""
+        data, view_stride = self.buffer_view(bv)
+        elem = dtype.itemsize * width
+        step = stride or view_stride or elem
+        if step < elem:
+            raise self.error(
+                f"bufferViews[{bv}].byteStride {step} is smaller than one element ({elem} bytes)",
+                where,
+            )
+        end = offset + step * (count - 1) + elem if count else offset
+        if end > len(data):
+            raise self.error(
+                f"needs bytes {offset}..{end} of bufferViews[{bv}], which has {len(data)} bytes",
+                where,
+            )
+        arr = np.ndarray(
+            (count, width), dtype=dtype, buffer=data, offset=offset, strides=(step, dtype.itemsize)
+        )
+        return arr.astype(dtype.newbyteorder("="), copy=True)
+
+    def accessor(self, i: int) -> np.ndarray:
+        """(count, width) values of ``accessors[i]``; float64 where normalized."""
+        if i in self._accessors:
+            return self._accessors[i]
+        where = f"accessors[{i}]"
+        acc = self.table("accessors")[i]
+        ctype = self.field(acc, "componentType", where, int)
+        if ctype not in _COMPONENT_DTYPES:
+            raise self.error(f"unknown componentType {ctype}", where)
+        kind = self.field(acc, "type", where, str)
+        if kind not in _TYPE_WIDTH:
+            raise self.error(f"type {kind!r} cannot hold geometry (expected SCALAR or VECn)", where)
+        count = self.field(acc, "count", where, int)
+        normalized = self.field(acc, "normalized", where, bool, False)
+        dtype, width = _COMPONENT_DTYPES[ctype], _TYPE_WIDTH[kind]
+        if "bufferView" in acc:
+            bv = self.index(acc, "bufferView", where, "bufferViews")
+            offset = self.field(acc, "byteOffset", where, int, 0)
+            values = self.block(bv, offset, count, dtype, width, None, where)
+        else:
+            # An accessor without a bufferView is all zeros (section 3.6.2.3),
+            # which costs memory but no file bytes: cap it so that a corrupt
+            # count cannot exhaust memory.
+            if count > _MAX_DATALESS_COUNT:
+                raise self.error(
+                    f"count {count} without a bufferView exceeds {_MAX_DATALESS_COUNT}", where
+                )
+            values = np.zeros((count, width), dtype=dtype)
+        if "sparse" in acc:
+            values = self.apply_sparse(acc, values, dtype, width, where)
+        if normalized:
+            if ctype not in _NORMALIZE_DIVISOR:
+                raise self.error("normalized is only allowed for 8- and 16-bit integers", where)
+            values = np.maximum(values / _NORMALIZE_DIVISOR[ctype], -1.0)
+        self._accessors[i] = values
+        return values
+
+    def apply_sparse(
+        self, acc: dict, values: np.ndarray, dtype: np.dtype, width: int, where: str
+    ) -> np.ndarray:
+        sw = f"{where}.sparse"
+        sparse = self.field(acc, "sparse", where, dict)
+        n = self.field(sparse, "count", sw, int)
+        if n > values.shape[0]:
+            raise self.error(f"count {n} exceeds the accessor count {values.shape[0]}", sw)
+        iw, vw = f"{sw}.indices", f"{sw}.values"
+        ind = self.field(sparse, "indices", sw, dict)
+        val = self.field(sparse, "values", sw, dict)
+        ictype = self.field(ind, "componentType", iw, int)
+        if ictype not in _INDEX_TYPES:
+            raise self.error(f"componentType {ictype} is not an unsigned integer type", iw)
+        idx = self.block(
+            self.index(ind, "bufferView", iw, "bufferViews"),
+            self.field(ind, "byteOffset", iw, int, 0),
+            n,
+            _COMPONENT_DTYPES[ictype],
+            1,
+            _COMPONENT_DTYPES[ictype].itemsize,
+            iw,
+        )[:, 0].astype(np.int64)
+        if n and idx.max() >= values.shape[0]:
+            raise self.error(
+                f"index {idx.max()} out of range of the accessor count {values.shape[0]}", iw
+            )
+        subst = self.block(
+            self.index(val, "bufferView", vw, "bufferViews"),
+            self.field(val, "byteOffset", vw, int, 0),
+            n,
+            dtype,
+            width,
+            dtype.itemsize * width,
+            vw,
+        )
+        values = values.copy()
+        values[idx] = subst
+        return values
+
+    def positions(self, prim: dict, where: str) -> tuple[np.ndarray, int] | None:
+        """(N, 3) float64 POSITION of a primitive and its accessor index, or None."""
+        attrs = self.field(prim, "attributes", where, dict)
+        if "POSITION" not in attrs:
+            return None
+        aw = f"{where}.attributes"
+        a = self.index(attrs, "POSITION", aw, "accessors")
+        values = self.accessor(a)
+        if values.shape[1] != 3:
+            raise self.error(f"POSITION accessor is not VEC3 (accessors[{a}])", f"{aw}.POSITION")
+        points = values.astype(np.float64)
+        if a not in self._finite_checked:
+            bad = ~np.isfinite(points).all(axis=1)
+            if bad.any():
+                raise self.error(
+                    f"POSITION holds NaN or infinite values at {int(bad.sum())} of "
+                    f"{bad.shape[0]} vertices (first: vertex {int(np.argmax(bad))})",
+                    f"accessors[{a}]",
+                    hint="fix or remove the broken vertices in the authoring tool",
+                )
+            self._finite_checked.add(a)
+        return points, a
+
+    # -- pass 3: scene graph ---------------------------------------------------------
+
+    def scene_nodes(self) -> list[tuple[int, np.ndarray]]:
+        """(node index, (4, 4) world matrix) of every node of the default scene, pre-order."""
+        nodes = self.table("nodes")
+        scenes = self.table("scenes")
+        children: list[list[int]] = []
+        parent = np.full(len(nodes), -1, dtype=np.int64)
+        for i, node in enumerate(nodes):
+            where = f"nodes[{i}]"
+            kids = self.field(node, "children", where, list, [])
+            for k in range(len(kids)):
+                c = self.index_value(kids[k], f"{where}.children[{k}]", "nodes")
+                if parent[c] >= 0:
+                    raise self.error(
+                        f"nodes[{c}] is a child of both nodes[{parent[c]}] and nodes[{i}]",
+                        f"{where}.children[{k}]",
+                        hint="the node hierarchy must be a forest",
+                    )
+                parent[c] = i
+            children.append(kids)
+        if "scene" in self.doc:
+            s = self.index(self.doc, "scene", "scene", "scenes")
+            roots = self.field(scenes[s], "nodes", f"scenes[{s}]", list, [])
+            owner = f"scenes[{s}].nodes"
+        elif scenes:
+            roots = self.field(scenes[0], "nodes", "scenes[0]", list, [])
+            owner = "scenes[0].nodes"
+        else:
+            roots = np.flatnonzero(parent < 0).tolist()
+            owner = "nodes"
+        for k in range(len(roots)):
+            self.index_value(roots[k], f"{owner}[{k}]", "nodes")
+
+        out: list[tuple[int, np.ndarray]] = []
+        seen = np.zeros(len(nodes), dtype=bool)
+        stack = [(r, np.eye(4)) for r in reversed(roots)]
+        # Each node is visited at most once (a second visit is an error), so the
+        # loop ends even on a cyclic hierarchy.
+        while stack:
+            i, parent_world = stack.pop()
+            if seen[i]:
+                raise self.error(
+                    f"nodes[{i}] is reached twice from {owner} (cycle or shared child)",
+                    f"nodes[{i}]",
+                    hint="the node hierarchy must be a forest",
+                )
+            seen[i] = True
+            world = parent_world @ self.local_matrix(i)
+            out.append((i, world))
+            stack.extend((c, world) for c in reversed(children[i]))
+        return out
+
+    def local_matrix(self, i: int) -> np.ndarray:
+        where = f"nodes[{i}]"
+        node = self.table("nodes")[i]
+        if "matrix" in node:
+            # Column-major in the file.
+            return self.numbers(node, "matrix", where, 16, None).reshape(4, 4).T
+        m = np.eye(4)
+        t = self.numbers(node, "translation", where, 3, (0.0, 0.0, 0.0))
+        q = self.numbers(node, "rotation", where, 4, (0.0, 0.0, 0.0, 1.0))
+        s = self.numbers(node, "scale", where, 3, (1.0, 1.0, 1.0))
+        norm = np.linalg.norm(q)
+        if norm < 1e-12:
+            raise self.error("rotation is a zero quaternion", where)
+        # Exporters write unit quaternions to float precision; normalising
+        # removes the resulting shear, as trimesh does.
+        m[:3, :3] = _quat_matrix(q / norm) * s
+        m[:3, 3] = t
+        return m
+
+    def instance_matrices(self, i: int) -> np.ndarray | None:
+        """(N, 4, 4) EXT_mesh_gpu_instancing transforms of node i, or None."""
+        where = f"nodes[{i}].extensions.{_INSTANCING}"
+        ext = self.extensions(self.table("nodes")[i], f"nodes[{i}]").get(_INSTANCING)
+        if ext is None:
+            return None
+        if not isinstance(ext, dict):
+            raise self.error("is not a JSON object", where)
+        attrs = self.field(ext, "attributes", where, dict)
+        found: dict[str, np.ndarray] = {}
+        for name, width in (("TRANSLATION", 3), ("ROTATION", 4), ("SCALE", 3)):
+            if name in attrs:
+                a = self.index(attrs, name, f"{where}.attributes", "accessors")
+                values = self.accessor(a).astype(np.float64)
+                if values.shape[1] != width or not np.isfinite(values).all():
+                    raise self.error(
+                        f"{name} must be finite VEC{width} (accessors[{a}])",
+                        f"{where}.attributes.{name}",
+                    )
+                found[name] = values
+        counts = {v.shape[0] for v in found.values()}
+        if len(counts) != 1:
+            raise self.error("attributes are missing or disagree in count", where)
+        n = counts.pop()
+        m = np.zeros((n, 4, 4))
+        m[:, 3, 3] = 1.0
+        q = found.get("ROTATION", np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)))
+        norm = np.linalg.norm(q, axis=1, keepdims=True)
+        if (norm < 1e-12).any():
+            raise self.error("ROTATION holds a zero quaternion", f"{where}.attributes.ROTATION")
+        s = found.get("SCALE", np.ones((n, 3)))
+        m[:, :3, :3] = _quat_matrices(q / norm) * s[:, None, :]
+        m[:, :3, 3] = found.get("TRANSLATION", np.zeros((n, 3)))
+        return m
+
+    # -- pass 4: primitives ----------------------------------------------------------
+
+    def geometry(self, m: int, k: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """Local (N, 3) float64 points and (T, 3) int64 triangles of meshes[m].primitives[k].
+
+        Cached, so that a mesh used by many nodes is decoded once; None (after a
+        warning) for primitives that hold no triangles.
+        """
+        if (m, k) in self._geometry:
+            return self._geometry[(m, k)]
+        where = f"meshes[{m}].primitives[{k}]"
+        prim = self.field(self.table("meshes")[m], "primitives", f"meshes[{m}]", list)[k]
+        result = None
+        mode = self.field(prim, "mode", where, int, _TRIANGLES)
+        if mode not in _MODE_NAMES:
+            raise self.error(f"unknown primitive mode {mode}", where)
+        if mode not in (_TRIANGLES, _STRIP, _FAN):
+            self.warnings.append(f"{where}: {_MODE_NAMES[mode]} primitive skipped (no triangles)")
+        elif _DRACO in self.extensions(prim, where) and not self.has_fallback(prim, where):
+            result = self.draco_geometry(prim, where)
+        else:
+            result = self.accessor_geometry(prim, mode, where)
+        self._geometry[(m, k)] = result
+        return result
+
+    def has_fallback(self, prim: dict, where: str) -> bool:
+        """Whether a Draco primitive is to be read from its uncompressed fallback.
+
+        Only when DracoPy is missing and POSITION has data of its own: a
+        compressed file's accessors have no bufferView and would read as zeros.
+        """
+        if _have_draco():
+            return False
+        attrs = self.field(prim, "attributes", where, dict)
+        if "POSITION" not in attrs:
+            return False
+        a = self.index(attrs, "POSITION", f"{where}.attributes", "accessors")
+        if "bufferView" not in self.table("accessors")[a]:
+            return False
+        self.warnings.append(f"{where}: DracoPy not installed, uncompressed fallback read")
+        return True
+
+    def accessor_geometry(
+        self, prim: dict, mode: int, where: str
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        found = self.positions(prim, where)
+        if found is None:
+            self.warnings.append(f"{where}: primitive without POSITION skipped")
+            return None
+        points, pos_acc = found
+        n = points.shape[0]
+        if "indices" in prim:
+            a = self.index(prim, "indices", where, "accessors")
+            values = self.accessor(a)
+            ctype = self.table("accessors")[a]["componentType"]
+            if values.shape[1] != 1 or ctype not in _INDEX_TYPES:
+                raise self.error(
+                    f"indices accessor must be SCALAR unsigned integers (accessors[{a}])",
+                    f"{where}.indices",
+                )
+            idx = values[:, 0].astype(np.int64)
+            if idx.size and idx.max() >= n:
+                raise self.error(
+                    f"index {idx.max()} (at position {int(np.argmax(idx >= n))}) is out of range "
+                    f"of POSITION count {n} (accessors[{a}] vs accessors[{pos_acc}])",
+                    f"{where}.indices",
+                )
+        else:
+            idx = np.arange(n, dtype=np.int64)
+        return points, self.expand(idx, mode, where)
+
+    def expand(self, idx: np.ndarray, mode: int, where: str) -> np.ndarray:
+        """(T, 3) triangles from an index list in TRIANGLES, strip or fan order."""
+        n = idx.shape[0]
+        if mode == _TRIANGLES:
+            if n % 3:
+                self.warnings.append(
+                    f"{where}: {n} indices is not a multiple of 3, last {n % 3} ignored"
+                )
+            return idx[: n - n % 3].reshape(-1, 3)
+        if n < 3:
+            self.warnings.append(f"{where}: {_MODE_NAMES[mode]} with {n} vertices has no triangle")
+            return np.zeros((0, 3), dtype=np.int64)
+        i = np.arange(n - 2)
+        if mode == _FAN:
+            # Section 3.7.2.1: p_i = (v_{i+1}, v_{i+2}, v_0).
+            return np.stack([idx[i + 1], idx[i + 2], np.full_like(i, idx[0])], axis=1)
+        # Section 3.7.2.1: p_i = (v_i, v_{i+(1+i%2)}, v_{i+(2-i%2)}) keeps the winding.
+        tris = np.stack([idx[i], idx[i + 1 + i % 2], idx[i + 2 - i % 2]], axis=1)
+        joins = (tris[:, 0] == tris[:, 1]) | (tris[:, 1] == tris[:, 2]) | (tris[:, 0] == tris[:, 2])
+        if joins.any():
+            self.warnings.append(
+                f"{where}: {int(joins.sum())} strip triangles with a repeated index "
+                "(strip joins) dropped"
+            )
+        return tris[~joins]
+
+    def draco_geometry(self, prim: dict, where: str) -> tuple[np.ndarray, np.ndarray]:
+        ew = f"{where}.extensions.{_DRACO}"
+        if not _have_draco():
+            raise self.error("the primitive is Draco-compressed", ew, hint=_DRACO_HINT)
+        import DracoPy
+
+        ext = self.field(self.extensions(prim, where), _DRACO, f"{where}.extensions", dict)
+        data, _ = self.buffer_view(self.index(ext, "bufferView", ew, "bufferViews"))
+        try:
+            mesh = DracoPy.decode(bytes(data))
+            points = np.asarray(mesh.points, dtype=np.float64).reshape(-1, 3)
+            faces = np.asarray(mesh.faces, dtype=np.int64).reshape(-1, 3)
+        except Exception as e:  # DracoPy raises several types on corrupt data
+            raise self.error(f"Draco decoding failed ({type(e).__name__}: {e})", ew) from None
+        if not np.isfinite(points).all():
+            raise self.error("decoded POSITION holds NaN or infinite values", ew)
+        if faces.size and (faces.min() < 0 or faces.max() >= points.shape[0]):
+            raise self.error("decoded face index out of range of the decoded points", ew)
+        return points, faces
+
+    # -- pass 5: images --------------------------------------------------------------
+
+    def check_images(self) -> None:
+        for i, image in enumerate(self.table("images")):
+            uri = self.field(image, "uri", f"images[{i}]", str, None)
+            if uri is None or uri.startswith("data:") or "://" in uri:
+                continue
+            if not (self.path.parent / unquote(uri)).is_file():
+                self.warnings.append(
+                    f"images[{i}]: texture file {uri!r} not found; geometry is read without it"
+                )
+
+    # -- pass 6: assemble ------------------------------------------------------------
+
+    def material(self, prim: dict, where: str) -> tuple[str, np.ndarray]:
+        if "material" not in prim:
+            return "", np.ones(4)
+        i = self.index(prim, "material", where, "materials")
+        mat = self.table("materials")[i]
+        mw = f"materials[{i}]"
+        name = self.field(mat, "name", mw, str, "") or mw
+        pbr = self.field(mat, "pbrMetallicRoughness", mw, dict, {})
+        color = self.numbers(pbr, "baseColorFactor", f"{mw}.pbrMetallicRoughness", 4, np.ones(4))
+        return name, np.clip(color, 0.0, 1.0)
+
+    def info(self, mesh_nodes: int) -> dict:
+        meshes = self.table("meshes")
+        joints: set[int] = set()
+        for i, skin in enumerate(self.table("skins")):
+            listed = self.field(skin, "joints", f"skins[{i}]", list)
+            joints.update(j for j in listed if type(j) is int)
+        asset = self.doc["asset"]
+        return {
+            "nodes": len(self.table("nodes")),
+            "meshes": len(meshes),
+            "primitives": sum(
+                len(self.field(m, "primitives", f"meshes[{i}]", list)) for i, m in enumerate(meshes)
+            ),
+            "mesh_nodes": mesh_nodes,
+            "skins": len(self.table("skins")),
+            "joints": len(joints),
+            "animations": len(self.table("animations")),
+            "materials": len(self.table("materials")),
+            "images": len(self.table("images")),
+            "generator": self.field(asset, "generator", "asset", str, ""),
+        }
+
+    def read(self) -> Scene:
+        self.load_document()
+        self.check_extensions()
+        nodes = self.scene_nodes()
+        meshes = self.table("meshes")
+
+        points: list[np.ndarray] = []
+        triangles: list[np.ndarray] = []
+        paths: list[str] = []
+        materials: list[str] = []
+        colors: list[np.ndarray] = []
+        n_points = 0
+        mesh_nodes = 0
+        for i, world in nodes:
+            node = self.table("nodes")[i]
+            nw = f"nodes[{i}]"
+            if "mesh" not in node:
+                continue
+            m = self.index(node, "mesh", nw, "meshes")
+            mesh_nodes += 1
+            prims = self.field(meshes[m], "primitives", f"meshes[{m}]", list)
+            name = self.field(node, "name", nw, str, "")
+            label = f"{nw}:{name}" if name else nw
+            instances = self.instance_matrices(i)
+            uses = [(label, world)]
+            if instances is not None:
+                uses = [
+                    (f"{label}/instances[{j}]", world @ inst) for j, inst in enumerate(instances)
+                ]
+            for k in range(len(prims)):
+                pw = f"meshes[{m}].primitives[{k}]"
+                if not isinstance(prims[k], dict):
+                    raise self.error("is not a JSON object", pw)
+                geom = self.geometry(m, k)
+                if geom is None:
+                    continue
+                local, tris = geom
+                mat_name, color = self.material(prims[k], pw)
+                for use_label, matrix in uses:
+                    with np.errstate(over="ignore", invalid="ignore"):
+                        world_points = local @ matrix[:3, :3].T + matrix[:3, 3]
+                    if not np.isfinite(world_points).all():
+                        raise self.error(
+                            f"the world transform of {use_label} takes {pw} to infinity", nw
+                        )
+                    if np.linalg.slogdet(matrix[:3, :3])[0] < 0:
+                        # A mirroring transform turns the faces inside out.
+                        tris_w = tris[:, [0, 2, 1]]
+                    else:
+                        tris_w = tris
+                    points.append(world_points)
+                    triangles.append(tris_w + n_points)
+                    n_points += world_points.shape[0]
+                    paths.append(f"{use_label}/primitives[{k}]")
+                    materials.append(mat_name)
+                    colors.append(color)
+        self.check_images()
+        if not triangles:
+            self.warnings.append("the default scene holds no triangles")
+        counts = np.array([t.shape[0] for t in triangles], dtype=np.int64)
+        return Scene(
+            points=np.concatenate(points) if points else np.zeros((0, 3)),
+            triangles=(
+                np.concatenate(triangles).astype(np.int64, copy=False)
+                if triangles
+                else np.zeros((0, 3), dtype=np.int64)
+            ),
+            tri_prim=np.repeat(np.arange(len(paths), dtype=np.int64), counts),
+            prims=PrimInfo(
+                paths=tuple(paths),
+                materials=tuple(materials),
+                colors=np.array(colors, dtype=np.float64).reshape(-1, 4),
+            ),
+            up_axis="Y",
+            meters_per_unit=1.0,
+            file=self.file,
+            format=self.format,
+            warnings=tuple(self.warnings),
+            info=self.info(mesh_nodes),
+        )
+
+
+def _finite_number(value: Any) -> bool:
+    """Whether a JSON value is a finite number (not a bool, not beyond float range)."""
+    if type(value) not in (int, float):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
+def _have_draco() -> bool:
+    try:
+        import DracoPy  # noqa: F401
+    except ImportError:
+        return False
+    return True
