@@ -245,7 +245,8 @@ TRIMESH_MODELS = [
 
 @pytest.mark.parametrize("file", TRIMESH_MODELS)
 def test_world_soup_matches_trimesh(shared_data, file):
-    trimesh = pytest.importorskip("trimesh")
+    import trimesh
+
     loaded = trimesh.load(shared_data / file, force="scene")
     mesh = loaded.to_geometry() if hasattr(loaded, "to_geometry") else loaded.dump(True)
     scene = read_gltf(shared_data / file)

@@ -456,7 +456,8 @@ def draco_doc(tmp_path: Path, encoded: bytes, required: bool = True) -> Path:
 
 
 def test_draco_primitive_is_decoded(tmp_path):
-    dracopy = pytest.importorskip("DracoPy", reason="DracoPy not installed (usdrig[draco])")
+    import DracoPy as dracopy  # a test dependency, so the decoder path always runs
+
     pts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], np.float32)
     faces = np.array([[0, 1, 2], [0, 2, 3]], np.uint32)
     path = draco_doc(tmp_path, dracopy.encode(pts, faces, preserve_order=True))
@@ -466,7 +467,7 @@ def test_draco_primitive_is_decoded(tmp_path):
 
 
 def test_corrupt_draco_data_is_a_gltf_error(tmp_path):
-    pytest.importorskip("DracoPy", reason="DracoPy not installed (usdrig[draco])")
+    assert gltf._have_draco()
     with pytest.raises(GltfError, match=r"Draco decoding failed"):
         read_gltf(draco_doc(tmp_path, b"not draco at all"))
 
