@@ -128,3 +128,38 @@ def test_demo_command(tmp_path: Path) -> None:
     for name in ("robot.glb", "walk.bvh", "walk.usda"):
         assert (tmp_path / "demo" / name).is_file()
     assert errors(validate_file(tmp_path / "demo" / "walk.usda")) == []
+
+
+# Bad files that are readable with a warning rather than refused.
+WARNING_ONLY = {"usd_missing_reference.usda"}
+BAD = sorted(
+    p
+    for p in (Path(__file__).parent / "fixtures" / "bad").iterdir()
+    if p.suffix in (".bvh", ".gltf", ".glb", ".usda") and p.name not in WARNING_ONLY
+)
+
+
+def test_missing_reference_is_a_warning_in_inspect(capsys):
+    bad = Path(__file__).parent / "fixtures" / "bad" / "usd_missing_reference.usda"
+    assert main(["inspect", str(bad), "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert any("no_such_layer.usda" in w for w in rep["warnings"])
+
+
+@pytest.mark.parametrize("bad", BAD, ids=[p.name for p in BAD])
+def test_every_bad_fixture_is_one_line_exit_2_and_no_output(bad: Path, tmp_path: Path, capsys):
+    """Through the CLI, each tiny bad file gives one line naming it, exit 2, no output file."""
+    out = tmp_path / "out.usda"
+    before = bad.read_bytes()
+    if bad.suffix == ".bvh":
+        code = main(["motion", str(bad), str(out)])
+    else:
+        code = main(["inspect", str(bad)])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith(f"usdrig: error: {bad}")
+    assert "Traceback" not in err
+    assert not out.exists()
+    assert bad.read_bytes() == before

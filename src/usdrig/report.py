@@ -63,8 +63,9 @@ def format_report(rep: dict) -> str:
         "  bbox            min " + _vec(rep["bbox_min"]) + "  max " + _vec(rep["bbox_max"]),
         "  size            " + _vec(rep["bbox_size"]),
     ]
+    width = max([15, *map(len, rep["file_contents"])])
     for k, v in rep["file_contents"].items():
-        lines.append(f"  {k:<15} {v}")
+        lines.append(f"  {k:<{width}} {v}")
     lines.append(f"  warnings        {len(rep['warnings'])}")
     lines.extend(f"    - {w}" for w in rep["warnings"])
     return "\n".join(lines)
