@@ -1,0 +1,63 @@
+"""Benchmark: read every shared model and split it into components.
+
+Prints, per model of ``meshes/manifest.json``, triangles, components (islands)
+and the median time of ``load_scene`` + ``split`` over several runs, and the
+median time of ``usdrig motion`` (read + author + save .usdc) on two clips.
+
+Run: ``python benchmarks/bench_readers.py [--data DIR] [--runs N]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+from usdrig.components import split
+from usdrig.io import load_scene
+from usdrig.motion_stage import write_motion
+
+
+def median_seconds(fn, runs: int) -> float:
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    default = os.environ.get("USDRIG_TEST_DATA") or str(
+        Path(__file__).resolve().parents[2] / "shared" / "data"
+    )
+    ap.add_argument("--data", default=default)
+    ap.add_argument("--runs", type=int, default=5)
+    args = ap.parse_args()
+    data = Path(args.data)
+    manifest = json.loads((data / "meshes" / "manifest.json").read_text())
+    print(f"{'model':<28} {'tris':>7} {'parts':>6} {'read+split ms':>14}")
+    for entry in manifest["models"]:
+        path = data / entry["file"]
+        model = split(load_scene(path))  # warm-up, and the counts
+        sec = median_seconds(lambda p=path: split(load_scene(p)), args.runs)
+        print(
+            f"{path.name:<28} {model.scene.triangles.shape[0]:>7} {model.n_components:>6} "
+            f"{sec * 1000:>14.1f}"
+        )
+    with tempfile.TemporaryDirectory() as tmp:
+        for clip in ("cmu_12_01_walk.bvh", "cmu_01_03_climb.bvh"):
+            src = data / "motion" / "clips" / clip
+            out = Path(tmp) / "clip.usdc"
+            sec = median_seconds(lambda s=src, o=out: write_motion(s, o), args.runs)
+            print(f"usdrig motion {clip:<24} median {sec:.3f} s (read + author + save .usdc)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
