@@ -15,3 +15,13 @@ WELD_RELATIVE: float = 1e-6
 # Rotation quaternions written to USD must be unit length; UsdSkel normalises
 # on read, but validators flag drift beyond this.
 QUAT_UNIT_TOL: float = 1e-5
+
+# Edge-collapse cost weights, C = w1 * C_shape + w2 * C_sample: the paper's
+# values (Bharaj et al. 2012, section 3.3).
+COLLAPSE_W1: float = 1.0
+COLLAPSE_W2: float = 0.1
+
+# Betweenness centrality for the root choice is estimated from this many
+# shortest-path trees (all nodes on graphs up to this size, so exact up to
+# ties on every shared character model; sampled on the 10,000-part series).
+BETWEENNESS_SOURCES: int = 512

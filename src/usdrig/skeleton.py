@@ -1,0 +1,162 @@
+"""From clusters to a joint tree: root, tree extraction, joint pivots (method 3 and 4).
+
+- Root: the cluster holding the contact-graph node of highest betweenness
+  centrality (the paper found betweenness best among the centralities it tried).
+- Tree: the cluster graph's maximum spanning tree, edges weighted by how many
+  surface samples are in contact across them, oriented away from the root. If
+  the collapse criteria removed every cycle the cluster graph already is that
+  tree; otherwise the strongest physical attachments become the parent links.
+- Pivots: a joint sits where its cluster's parts meet its parent's parts (the
+  contact-weighted mean of the meeting points of the contact edges between the
+  two clusters), not at the cluster's centroid; a pivot away from the meeting
+  region tears the model apart when the joint rotates.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import breadth_first_order, minimum_spanning_tree, shortest_path
+
+from usdrig import tolerances
+
+
+@dataclass(frozen=True)
+class JointTree:
+    """A tree over clusters, parents first."""
+
+    order: np.ndarray  # (K,) cluster id of each joint, root first, parents before children
+    parents: np.ndarray  # (K,) int64 joint index of the parent, -1 for the root
+    pivots: np.ndarray  # (K, 3) joint positions
+    root_node: int  # the contact-graph node the root was chosen by
+
+
+def betweenness(
+    n: int, edges: np.ndarray, lengths: np.ndarray, sources: int = tolerances.BETWEENNESS_SOURCES
+) -> np.ndarray:
+    """(n,) betweenness centrality estimated from shortest-path trees.
+
+    For each of up to ``sources`` source nodes (all of them on small graphs,
+    otherwise evenly spaced node ids), a shortest-path tree is computed with
+    scipy (C speed) and every node is credited with the number of nodes below
+    it in that tree: the pairs whose shortest path runs through it. This is
+    Brandes' accumulation with one shortest path per pair, so ties between
+    equally short paths are broken arbitrarily; sampling sources is the
+    standard approximation of Brandes & Pich (2007).
+
+    Parameters
+    ----------
+    edges : (E, 2) int
+    lengths : (E,) float, positive edge lengths
+    """
+    if n <= 2 or edges.shape[0] == 0:
+        return np.zeros(n)
+    w = np.maximum(lengths, 1e-12)
+    g = coo_matrix((w, (edges[:, 0], edges[:, 1])), shape=(n, n)).tocsr()
+    src = np.arange(n) if n <= sources else np.linspace(0, n - 1, sources).round().astype(int)
+    dist, pred = shortest_path(g, directed=False, indices=src, return_predecessors=True)
+    score = np.zeros(n)
+    for row in range(src.shape[0]):
+        p = pred[row]
+        has = p >= 0
+        # Depth of every node in its shortest-path tree, by pointer doubling.
+        depth = has.astype(np.int64)
+        up = np.where(has, p, np.arange(n))
+        while True:
+            step = depth[up]
+            if not step.any():
+                break
+            depth = depth + step
+            up = up[up]
+        below = np.isfinite(dist[row]).astype(np.float64)
+        kids = np.flatnonzero(has)
+        kd = depth[kids]
+        # Deepest first, one level at a time: every child is added to its
+        # parent before the parent's own count moves up.
+        order = kids[np.argsort(-kd, kind="stable")]
+        levels = np.flatnonzero(np.diff(-depth[order])) + 1
+        for group in np.split(order, levels):
+            np.add.at(below, p[group], below[group])
+        below[src[row]] = 0.0
+        score += np.maximum(below - 1.0, 0.0)  # a node is not between a pair it ends
+    return score
+
+
+def build_tree(
+    labels: np.ndarray,
+    n_clusters: int,
+    node_edges: np.ndarray,
+    node_meet: np.ndarray,
+    node_weight: np.ndarray,
+    node_centres: np.ndarray,
+    node_areas: np.ndarray,
+) -> JointTree:
+    """Root, spanning tree and pivots of a clustering.
+
+    Parameters
+    ----------
+    labels : (C,) cluster of every contact-graph node
+    n_clusters : K
+    node_edges : (E, 2) contact-graph edges (contact and proximity)
+    node_meet : (E, 3) where the two components of each edge meet
+    node_weight : (E,) contact strength of each edge (contact samples; > 0)
+    node_centres : (C, 3) component centres
+    node_areas : (C,) component areas
+    """
+    c = labels.shape[0]
+    ends = node_centres[node_edges]
+    lengths = np.linalg.norm(ends[:, 0] - ends[:, 1], axis=1)
+    bc = betweenness(c, node_edges, lengths)
+    root_node = int(np.argmax(bc)) if c else 0  # argmax takes the lowest id on ties
+    root = int(labels[root_node])
+    if n_clusters == 1:
+        cen = _weighted_centroid(labels, node_centres, node_areas, 1)
+        return JointTree(np.zeros(1, np.int64), -np.ones(1, np.int64), cen, root_node)
+    # Cluster adjacency with summed weights and weighted meeting points.
+    a, b = labels[node_edges[:, 0]], labels[node_edges[:, 1]]
+    cross = a != b
+    lo, hi = np.minimum(a, b)[cross], np.maximum(a, b)[cross]
+    key = lo * n_clusters + hi
+    uk, inv = np.unique(key, return_inverse=True)
+    wsum = np.bincount(inv, node_weight[cross], uk.size)
+    meet = (
+        np.stack(
+            [np.bincount(inv, node_weight[cross] * node_meet[cross, d], uk.size) for d in range(3)],
+            axis=1,
+        )
+        / wsum[:, None]
+    )
+    ca, cb = np.divmod(uk, n_clusters)
+    # Maximum spanning tree = minimum spanning tree of (max + 1 - w); deterministic.
+    cost = (wsum.max() + 1.0) - wsum
+    mst = minimum_spanning_tree(coo_matrix((cost, (ca, cb)), shape=(n_clusters,) * 2)).tocoo()
+    sym = coo_matrix(
+        (np.r_[mst.data, mst.data], (np.r_[mst.row, mst.col], np.r_[mst.col, mst.row])),
+        shape=(n_clusters,) * 2,
+    ).tocsr()
+    order, pred = breadth_first_order(sym, root, directed=False, return_predecessors=True)
+    if order.shape[0] != n_clusters:  # pragma: no cover - the contact graph is connected
+        raise ValueError("cluster graph is not connected")
+    index = -np.ones(n_clusters, np.int64)
+    index[order] = np.arange(n_clusters)
+    parents = np.where(pred[order] >= 0, index[np.maximum(pred[order], 0)], -1)
+    parents[0] = -1
+    # Pivot of a joint: where its cluster meets its parent's cluster.
+    lookup = {(int(x), int(y)): i for i, (x, y) in enumerate(zip(ca, cb, strict=True))}
+    pivots = np.empty((n_clusters, 3))
+    cen = _weighted_centroid(labels, node_centres, node_areas, n_clusters)
+    pivots[0] = cen[root]
+    for k in range(1, n_clusters):
+        u, v = int(order[k]), int(order[parents[k]])
+        pivots[k] = meet[lookup[(min(u, v), max(u, v))]]
+    return JointTree(order.astype(np.int64), parents.astype(np.int64), pivots, root_node)
+
+
+def _weighted_centroid(labels, centres, areas, k) -> np.ndarray:
+    w = np.maximum(areas, 1e-30)
+    s = np.bincount(labels, w, k)
+    return (
+        np.stack([np.bincount(labels, w * centres[:, d], k) for d in range(3)], axis=1) / s[:, None]
+    )
