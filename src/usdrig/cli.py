@@ -19,16 +19,18 @@ from collections.abc import Sequence
 from usdrig import __version__
 from usdrig.errors import UsdrigError
 
-SUBCOMMANDS = ("inspect", "motion", "demo")
+SUBCOMMANDS = ("inspect", "rig", "motion", "demo")
 
 MAIN_EPILOG = """\
 commands:
   inspect MODEL          what a glTF/GLB/USD model holds (components, bbox, units)
+  rig MODEL OUT.usda     build a skeleton over the model's parts, bind them rigidly
   motion IN.bvh OUT.usda convert a BVH clip to a UsdSkel Skeleton + SkelAnimation
   demo --inputs DIR      write a procedural robot and walk, convert the walk
 
 examples:
   usdrig inspect robot.glb --json
+  usdrig rig robot.glb robot_rig.usda
   usdrig motion walk.bvh walk.usda --meters-per-unit 1
   usdrig demo --inputs demo
 
@@ -63,6 +65,17 @@ def _parser_inspect(sub: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("model", help="a .gltf, .glb, .usd, .usda, .usdc or .usdz file")
+    _add_components(p)
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument(
+        "--graph",
+        action="store_true",
+        help="also build the contact graph: nodes, contact and proximity edges, "
+        "connected pieces before repair",
+    )
+
+
+def _add_components(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--components",
         choices=("islands", "prims"),
@@ -70,7 +83,31 @@ def _parser_inspect(sub: argparse._SubParsersAction) -> None:
         help="islands: connected triangle sets after welding (default); "
         "prims: one per glTF node primitive or USD Mesh prim",
     )
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _parser_rig(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "rig",
+        help="rig a multi-part model (skeleton + rigid binding)",
+        description="Rig a model made of separate rigid parts: build the contact graph "
+        "between its components, cluster it into a skeleton tree, and bind every component "
+        "rigidly to one joint. Writes the model in its rest pose as UsdSkel: a SkelRoot "
+        "(the default prim) with a Skeleton and every component's geometry bound to it.",
+        epilog="examples:\n  usdrig rig BrainStem.glb brainstem_rig.usda\n"
+        "  usdrig rig tractor.usda tractor_rig.usdc --components prims",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("model", help="a .gltf, .glb, .usd, .usda, .usdc or .usdz file")
+    p.add_argument("out", help="output .usda, .usdc or .usd")
+    _add_components(p)
+    p.add_argument(
+        "--epsilon",
+        type=_positive_float,
+        default=None,
+        metavar="E",
+        help="contact distance as a fraction of the bounding-box diagonal (default 0.005)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress output")
 
 
 def _parser_motion(sub: argparse._SubParsersAction) -> None:
@@ -159,6 +196,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     _parser_inspect(sub)
+    _parser_rig(sub)
     _parser_motion(sub)
     _parser_demo(sub)
     return parser
@@ -167,11 +205,33 @@ def build_parser() -> argparse.ArgumentParser:
 def cmd_inspect(args: argparse.Namespace) -> int:
     from usdrig.report import format_report, inspect_model
 
-    rep = inspect_model(args.model, args.components)
+    rep = inspect_model(args.model, args.components, graph=args.graph)
     if args.json:
         print(json.dumps(rep, indent=1, sort_keys=True))
     else:
         print(format_report(rep))
+    return 0
+
+
+def cmd_rig(args: argparse.Namespace) -> int:
+    from usdrig.pipeline import rig_file
+
+    con = Console(args.quiet)
+    res = rig_file(
+        args.model,
+        args.out,
+        components=args.components,
+        epsilon=args.epsilon,
+        progress=con.progress,
+    )
+    for w in res.warnings:
+        con.warn(w)
+    info = res.rig.info
+    con.progress(
+        f"wrote {args.out}: {info['components']} components, {res.rig.n_joints} joints, "
+        f"{info['contact_edges']} contact and {info['proximity_edges']} proximity edges, "
+        f"{len(res.warnings)} warnings"
+    )
     return 0
 
 
@@ -232,7 +292,7 @@ def cmd_main_job(argv: Sequence[str]) -> int:
     )
 
 
-COMMANDS = {"inspect": cmd_inspect, "motion": cmd_motion, "demo": cmd_demo}
+COMMANDS = {"inspect": cmd_inspect, "rig": cmd_rig, "motion": cmd_motion, "demo": cmd_demo}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -25,3 +25,40 @@ COLLAPSE_W2: float = 0.1
 # shortest-path trees (all nodes on graphs up to this size, so exact up to
 # ties on every shared character model; sampled on the 10,000-part series).
 BETWEENNESS_SOURCES: int = 512
+
+# Surface sampling and contact graph (method section 2).
+# Samples per squared bounding-box diagonal of surface area, so the sample
+# spacing (about diagonal / sqrt(density) = 0.41 % of it, below the contact
+# distance) keeps one ratio to epsilon on every model. BrainStem.glb (surface
+# 0.985 diagonal^2) gets 59,129 area-proportional samples, 66,495 with the
+# floor below, near the method's "about 63k"; 15k to 120k measured on four
+# shared models in docs/contact.md: 60k is where the spacing drops below 0.5 %.
+SAMPLE_DENSITY: float = 60_000.0
+# Samples at least on every component with area: area-proportional sampling
+# alone leaves tiny parts empty (method section 2). 64 is the floor of the
+# method's BrainStem measurement and of rigeval.py's part samples.
+SAMPLE_MIN_PER_COMPONENT: int = 64
+# Cap on the area-proportional samples of one model: bounds time and memory
+# for models with very much surface (about 2 s of contact graph per million
+# samples, measured on the synthetic combs of benchmarks/bench_contact.py).
+SAMPLE_MAX: int = 2_000_000
+# A fixed total of area-proportional samples instead of the density above;
+# None, the default, samples by density (a fixed total makes the spacing
+# depend on how much surface a model has per squared diagonal: 0.69 to 3.8 on
+# the shared models, docs/contact.md).
+SAMPLE_BUDGET: int | None = None
+# Contact distance, relative to the bounding-box diagonal. The paper's 0.01 %
+# is far too small for point samples. 0.5 % is what rigeval.py measures cuts
+# with, so our contact graph is the one the rig is judged on; see
+# docs/contact.md for the table over six shared models.
+CONTACT_EPSILON: float = 0.005
+
+# Collapse readings (docs/rigging.md has the measurements behind each value).
+# A contact where at least this fraction of the smaller side's samples lie
+# within epsilon of the other part is an attachment (a bolt on a plate), and
+# collapses.
+ATTACH_FRACTION: float = 0.4
+# Low-resolution graph only (A.3, A.4): nodes below this fraction of the total
+# area and edges shorter than this fraction of the diagonal collapse.
+LOW_RES_MIN_AREA: float = 0.02
+LOW_RES_MIN_LENGTH: float = 0.05

@@ -1,0 +1,119 @@
+"""Quality of ``usdrig rig`` against the artist rigs, measured with rigeval.
+
+For every multi-part model of the shared manifest that has a ``gt/`` file,
+runs ``usdrig rig`` (in-process), then ``../shared/tools/rigeval.py OUT --gt GT
+--json`` (a separate process: it reads only the stage), and prints a Markdown
+table: model, parts, rig joints, cut recall, cut precision, ARI, joint error
+both ways (% of model height), rig joints that move no geometry, structure
+problems.
+
+Run: ``python benchmarks/quality_rig.py [--data DIR] [--out DIR] [--json FILE]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from usdrig.pipeline import rig_file
+
+CHARACTERS = (
+    "BrainStem.glb",
+    "George.glb",
+    "Leela.glb",
+    "RobotExpressive.glb",
+    "character-male-a.glb",
+    "character.glb",
+    "Character.glb",
+)
+
+
+def models(data: Path) -> list[tuple[Path, Path, dict]]:
+    manifest = json.loads((data / "meshes" / "manifest.json").read_text())
+    out = []
+    for e in manifest["models"]:
+        if e.get("gt") and e["parts"] > 1:
+            # BrainStem.usdz's gt describes its UsdSkel bindings, not parts: the
+            # .glb twin is measured instead.
+            if "parts" in json.loads((data / e["gt"]).read_text()):
+                out.append((data / e["file"], data / e["gt"], e))
+    return out
+
+
+def measure(model: Path, gt: Path, out_dir: Path, rigeval: Path, components: str) -> dict:
+    out = out_dir / (model.stem + ".usdc")
+    res = rig_file(model, out, components=components)
+    proc = subprocess.run(
+        [sys.executable, str(rigeval), str(out), "--gt", str(gt), "--json"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if proc.returncode not in (0, 1) or not proc.stdout.strip():
+        raise RuntimeError(f"rigeval failed on {out}: {proc.stderr.strip()[-2000:]}")
+    rep = json.loads(proc.stdout)
+    counts, g = rep.get("counts", {}), rep.get("gt", {})
+    return {
+        "model": model.name,
+        "components": components,
+        "parts": counts.get("parts"),
+        "rig_joints": res.rig.n_joints,
+        "gt_joints": g.get("gt_joints"),
+        "cut_recall": g.get("cut_recall"),
+        "cut_precision": g.get("cut_precision"),
+        "ari": g.get("ari"),
+        "joint_err_gt_to_rig_pct": g.get("joint_err_gt_to_rig_pct"),
+        "joint_err_rig_to_gt_pct": g.get("joint_err_rig_to_gt_pct"),
+        "idle_joints": counts.get("skeleton_joints", 0) - counts.get("joints_moving_parts", 0),
+        "structure": rep.get("structure", []),
+        "character": model.name in CHARACTERS,
+    }
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    default = os.environ.get("USDRIG_TEST_DATA") or str(
+        Path(__file__).resolve().parents[2] / "shared" / "data"
+    )
+    ap.add_argument("--data", default=default)
+    ap.add_argument("--out", default=None, help="keep the rigged stages in this folder")
+    ap.add_argument("--json", default=None, help="also write the rows as JSON")
+    args = ap.parse_args()
+    data = Path(args.data)
+    rigeval = data.parent / "tools" / "rigeval.py"
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        out_dir = Path(args.out) if args.out else Path(tmp)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        for model, gt, _entry in models(data):
+            rows.append(measure(model, gt, out_dir, rigeval, "islands"))
+            print(f"measured {model.name}", file=sys.stderr)
+    head = (
+        "| model | parts | rig joints | artist joints | cut recall | cut precision | ARI "
+        "| joint err artist->rig % | joint err rig->artist % | idle joints |"
+    )
+    print(head)
+    print("|" + " --- |" * 10)
+    for r in rows:
+        star = " *" if r["character"] else ""
+        print(
+            f"| {r['model']}{star} | {r['parts']} | {r['rig_joints']} | {r['gt_joints']} "
+            f"| {r['cut_recall']} | {r['cut_precision']} | {r['ari']} "
+            f"| {r['joint_err_gt_to_rig_pct']} | {r['joint_err_rig_to_gt_pct']} "
+            f"| {r['idle_joints']} |"
+        )
+    bad = [r for r in rows if r["structure"]]
+    for r in bad:
+        print(f"structure problems in {r['model']}: {r['structure']}", file=sys.stderr)
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
