@@ -10,20 +10,23 @@ from usdrig.components import split
 from usdrig.io import load_scene
 
 
-def inspect_model(path: str | os.PathLike[str], mode: str = "islands") -> dict:
+def inspect_model(
+    path: str | os.PathLike[str], mode: str = "islands", *, graph: bool = False
+) -> dict:
     """Facts about the model at *path*: format, axes, units, counts, bbox, warnings.
 
     Keys always present: ``file``, ``format``, ``up_axis``, ``meters_per_unit``,
     ``triangles``, ``points``, ``components``, ``component_mode``, ``prims``,
     ``bbox_min``, ``bbox_max``, ``bbox_size``, ``warnings``, plus whatever the
     reader reports about meshes, skins and animations already in the file
-    (under ``file_contents``).
+    (under ``file_contents``). With *graph*, ``graph`` holds the contact graph's
+    nodes, contact and proximity edges and pieces before repair.
     """
     scene = load_scene(path)
     model = split(scene, mode)
     lo, hi = scene.bbox
     counts = np.bincount(model.tri_component, minlength=model.n_components)
-    return {
+    rep = {
         "file": str(path),
         "format": scene.format,
         "up_axis": scene.up_axis,
@@ -44,6 +47,14 @@ def inspect_model(path: str | os.PathLike[str], mode: str = "islands") -> dict:
         "file_contents": dict(sorted(scene.info.items())),
         "warnings": list(scene.warnings),
     }
+    if graph:
+        from usdrig.contact import contact_graph, graph_report
+        from usdrig.sampling import sample_components
+
+        g = contact_graph(model, sample_components(model))
+        rep["graph"] = graph_report(g)
+        rep["warnings"].extend(g.warnings)
+    return rep
 
 
 def format_report(rep: dict) -> str:
@@ -66,6 +77,14 @@ def format_report(rep: dict) -> str:
     width = max([15, *map(len, rep["file_contents"])])
     for k, v in rep["file_contents"].items():
         lines.append(f"  {k:<{width}} {v}")
+    if "graph" in rep:
+        g = rep["graph"]
+        lines.append(
+            f"  contact graph   {g['nodes']} nodes, {g['contact_edges']} contact edges, "
+            f"{g['proximity_edges']} proximity edges, {g['pieces_before_repair']} pieces before "
+            f"repair (epsilon {g['epsilon']['relative']:.2%} of the diagonal, "
+            f"{g['samples']} samples)"
+        )
     lines.append(f"  warnings        {len(rep['warnings'])}")
     lines.extend(f"    - {w}" for w in rep["warnings"])
     return "\n".join(lines)
