@@ -179,8 +179,8 @@ class _State:
         self.q[i] += self.q[j]
         self.area[i] += self.area[j]
         self.samples[i] += self.samples[j]
-        del self.nbr[i][j]
-        del self.nbr[j][i]
+        self.nbr[i].pop(j, None)  # preset merges join nodes that need not touch
+        self.nbr[j].pop(i, None)
         for k, ej in self.nbr[j].items():
             ek = self.nbr[k].pop(j)
             if k in self.nbr[i]:
@@ -212,6 +212,7 @@ def collapse(
     w1: float = tolerances.COLLAPSE_W1,
     w2: float = tolerances.COLLAPSE_W2,
     start: Clustering | None = None,
+    preset: np.ndarray | None = None,
 ) -> Clustering:
     """Collapse collapsible edges, lowest cost first, until none is left.
 
@@ -228,12 +229,20 @@ def collapse(
         Continue from an earlier clustering of the same input (the
         low-resolution graph continues from the high-resolution one, so its
         clusters are unions of high-resolution clusters).
+    preset : (C,) int, optional
+        Nodes with the same non-negative value are merged before any edge
+        collapses (recorded in the history with cost 0): parts the file itself
+        moves as one rigid body.
 
     Returns
     -------
     Clustering
     """
     st = _State(inp)
+    if preset is not None and start is None:
+        for members in _preset_groups(preset):
+            for j in members[1:]:
+                st.merge(int(members[0]), int(j), 0.0)
     if start is not None:
         for i, j in start.history.tolist():
             st.merge(int(i), int(j), 0.0)
@@ -265,6 +274,15 @@ def collapse(
                 a, b = (i, k) if i < k else (k, i)
                 heapq.heappush(heap, (st.cost(a, b, w1, w2) * norm, a, b))
     return _result(st, start)
+
+
+def _preset_groups(preset: np.ndarray) -> list[np.ndarray]:
+    """Members (ascending) of every preset group with two or more nodes, by group value."""
+    nodes = np.flatnonzero(preset >= 0)
+    order = nodes[np.argsort(preset[nodes], kind="stable")]
+    values = preset[order]
+    cuts = np.flatnonzero(np.diff(values)) + 1
+    return [g for g in np.split(order, cuts) if g.size > 1]
 
 
 def _find(parent: np.ndarray) -> np.ndarray:

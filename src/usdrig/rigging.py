@@ -24,7 +24,7 @@ from usdrig.usdstage import unique_identifiers
 
 # The readings of the paper's collapse criteria that usdrig uses; docs/rigging.md
 # gives the readings measured against the artist rigs and why these won.
-HIGH_RESOLUTION = Criteria(branch="both", cycle=False, attach=tolerances.ATTACH_FRACTION)
+HIGH_RESOLUTION = Criteria(branch="", cycle=False, attach=tolerances.ATTACH_FRACTION)
 LOW_RESOLUTION = Criteria(
     branch="both",
     cycle=True,
@@ -41,6 +41,9 @@ class RigOptions:
     min_samples: int = tolerances.SAMPLE_MIN_PER_COMPONENT
     high: Criteria = HIGH_RESOLUTION
     low: Criteria = LOW_RESOLUTION
+    # Keep the parts of one rigid group of the file (an unskinned glTF mesh
+    # node or USD Mesh: one transform moves them) on one joint.
+    prim_groups: bool = True
     seed: int = 0
 
 
@@ -102,7 +105,8 @@ def rig_model(model: Model, options: RigOptions | None = None) -> RigResult:
     lo, hi = model.scene.bbox
     diagonal = float(np.linalg.norm(hi - lo)) or 1.0
     inp = cluster_input(graph, samples, diagonal)
-    high = collapse(inp, opts.high)
+    preset = model.scene.prims.groups[model.component_prim] if opts.prim_groups else None
+    high = collapse(inp, opts.high, preset=preset)
     low = collapse(inp, opts.low, start=high)
     t["clustering"] = time.perf_counter() - t0
     t0 = time.perf_counter()

@@ -22,11 +22,19 @@ class PrimInfo:
     paths: tuple[str, ...]  # (M,) glTF "node[/primitive]" path or USD prim path
     materials: tuple[str, ...]  # (M,) material name, "" if none
     colors: np.ndarray  # (M, 4) float64 base colour RGBA in [0, 1]
+    # (M,) int64 rigid group of each prim, -1 where unknown. Prims of one group
+    # are moved by one transform in the file (a glTF mesh node or USD Mesh that
+    # is not skinned), so they are rigid together; skinned prims are -1.
+    groups: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         m = len(self.paths)
         if len(self.materials) != m or self.colors.shape != (m, 4):
             raise ValueError("PrimInfo arrays disagree in length")
+        if self.groups is None:
+            object.__setattr__(self, "groups", -np.ones(m, np.int64))
+        elif self.groups.shape != (m,):
+            raise ValueError("PrimInfo.groups must have one entry per prim")
 
 
 @dataclass(frozen=True)

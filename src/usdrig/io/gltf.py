@@ -884,6 +884,8 @@ class _Reader:
         paths: list[str] = []
         materials: list[str] = []
         colors: list[np.ndarray] = []
+        groups: list[int] = []
+        n_groups = 0
         n_points = 0
         mesh_nodes = 0
         for i, world in nodes:
@@ -911,7 +913,7 @@ class _Reader:
                     continue
                 local, tris = geom
                 mat_name, color = self.material(prims[k], pw)
-                for use_label, matrix in uses:
+                for u, (use_label, matrix) in enumerate(uses):
                     with np.errstate(over="ignore", invalid="ignore"):
                         world_points = local @ matrix[:3, :3].T + matrix[:3, 3]
                     if not np.isfinite(world_points).all():
@@ -929,6 +931,10 @@ class _Reader:
                     paths.append(f"{use_label}/primitives[{k}]")
                     materials.append(mat_name)
                     colors.append(color)
+                    # One node use moves all its primitives by one transform,
+                    # unless a skin deforms them.
+                    groups.append(-1 if "skin" in node else n_groups + u)
+            n_groups += len(uses)
         self.check_images()
         if not triangles:
             self.warnings.append("the default scene holds no triangles")
@@ -945,6 +951,7 @@ class _Reader:
                 paths=tuple(paths),
                 materials=tuple(materials),
                 colors=np.array(colors, dtype=np.float64).reshape(-1, 4),
+                groups=np.array(groups, dtype=np.int64),
             ),
             up_axis="Y",
             meters_per_unit=1.0,

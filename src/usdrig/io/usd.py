@@ -313,6 +313,11 @@ def _read_stage(stage: Usd.Stage, file: str, fmt: str, warnings: list[str]) -> S
             paths=tuple(str(p.GetPath()) for p in kept),
             materials=tuple(materials),
             colors=colors,
+            # A Mesh that no skeleton deforms is moved by its transforms alone.
+            groups=np.array(
+                [-1 if p.GetPath() in bind_placement else i for i, p in enumerate(kept)],
+                dtype=np.int64,
+            ),
         ),
         up_axis=up_axis,
         meters_per_unit=mpu,
