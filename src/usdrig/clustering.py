@@ -120,9 +120,12 @@ def initial_quadrics(centres: np.ndarray, edges: np.ndarray) -> np.ndarray:
 class _State:
     """Mutable collapse state; lives only inside :func:`collapse`."""
 
-    def __init__(self, inp: ClusterInput, labels0: np.ndarray | None = None) -> None:
+    def __init__(self, inp: ClusterInput, sides: np.ndarray | None = None) -> None:
         n = inp.n_nodes
         self.inp = inp
+        # Bit mask per node of the symmetry sides its members are on (1 centre,
+        # 2 one side, 4 the other; 0 unconstrained).
+        self.side = np.zeros(n, np.int64) if sides is None else sides.astype(np.int64).copy()
         self.pos = inp.centres.astype(np.float64).copy()
         self.q = initial_quadrics(inp.centres, inp.edges)
         self.area = inp.areas.astype(np.float64).copy()
@@ -154,6 +157,9 @@ class _State:
         return w1 * shape + w2 * length * (self.sum_lengths(i) + self.sum_lengths(j))
 
     def collapsible(self, i: int, j: int, crit: Criteria) -> bool:
+        mask = self.side[i] | self.side[j]
+        if mask in _MIXED_SIDES:
+            return False
         di, dj = len(self.nbr[i]), len(self.nbr[j])
         if crit.branch == "both" and di > 2 and dj > 2:
             return True
@@ -179,6 +185,7 @@ class _State:
         self.q[i] += self.q[j]
         self.area[i] += self.area[j]
         self.samples[i] += self.samples[j]
+        self.side[i] |= self.side[j]
         self.nbr[i].pop(j, None)  # preset merges join nodes that need not touch
         self.nbr[j].pop(i, None)
         for k, ej in self.nbr[j].items():
@@ -198,6 +205,10 @@ class _State:
         self.costs.append(cost)
 
 
+# A cluster may not hold the centre and a side, or both sides, of a mirror-symmetric model.
+_MIXED_SIDES = frozenset({1 | 2, 1 | 4, 2 | 4, 1 | 2 | 4})
+
+
 def _bridges(n: int, edges: np.ndarray) -> set[tuple[int, int]]:
     g = nx.Graph()
     g.add_nodes_from(range(n))
@@ -213,6 +224,7 @@ def collapse(
     w2: float = tolerances.COLLAPSE_W2,
     start: Clustering | None = None,
     preset: np.ndarray | None = None,
+    sides: np.ndarray | None = None,
 ) -> Clustering:
     """Collapse collapsible edges, lowest cost first, until none is left.
 
@@ -233,12 +245,15 @@ def collapse(
         Nodes with the same non-negative value are merged before any edge
         collapses (recorded in the history with cost 0): parts the file itself
         moves as one rigid body.
+    sides : (C,) int, optional
+        Symmetry side bit masks (see :func:`usdrig.symmetry.sides`): no collapse
+        joins the centre of a mirror-symmetric model with one side, or two sides.
 
     Returns
     -------
     Clustering
     """
-    st = _State(inp)
+    st = _State(inp, sides)
     if preset is not None and start is None:
         for members in _preset_groups(preset):
             for j in members[1:]:

@@ -20,11 +20,12 @@ from usdrig.rig import Rig
 from usdrig.sampling import Samples, sample_components
 from usdrig.scene import Model
 from usdrig.skeleton import build_tree
+from usdrig.symmetry import sides
 from usdrig.usdstage import unique_identifiers
 
 # The readings of the paper's collapse criteria that usdrig uses; docs/rigging.md
 # gives the readings measured against the artist rigs and why these won.
-HIGH_RESOLUTION = Criteria(branch="", cycle=False, attach=tolerances.ATTACH_FRACTION)
+HIGH_RESOLUTION = Criteria(branch="both", cycle=False, attach=tolerances.ATTACH_FRACTION)
 LOW_RESOLUTION = Criteria(
     branch="both",
     cycle=True,
@@ -44,6 +45,8 @@ class RigOptions:
     # Keep the parts of one rigid group of the file (an unskinned glTF mesh
     # node or USD Mesh: one transform moves them) on one joint.
     prim_groups: bool = True
+    # Keep mirrored parts apart from the centre and from each other (usdrig.symmetry).
+    symmetry: bool = True
     seed: int = 0
 
 
@@ -106,7 +109,10 @@ def rig_model(model: Model, options: RigOptions | None = None) -> RigResult:
     diagonal = float(np.linalg.norm(hi - lo)) or 1.0
     inp = cluster_input(graph, samples, diagonal)
     preset = model.scene.prims.groups[model.component_prim] if opts.prim_groups else None
-    high = collapse(inp, opts.high, preset=preset)
+    side = None
+    if opts.symmetry:
+        side, _axis = sides(samples.centroid, samples.area, diagonal)
+    high = collapse(inp, opts.high, preset=preset, sides=side)
     low = collapse(inp, opts.low, start=high)
     t["clustering"] = time.perf_counter() - t0
     t0 = time.perf_counter()

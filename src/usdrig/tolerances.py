@@ -62,3 +62,11 @@ ATTACH_FRACTION: float = 0.4
 # area and edges shorter than this fraction of the diagonal collapse.
 LOW_RES_MIN_AREA: float = 0.02
 LOW_RES_MIN_LENGTH: float = 0.05
+
+# Mirror symmetry (usdrig.symmetry): a part's reflected centre must land within
+# this fraction of the diagonal of a part whose area is within SYMMETRY_AREA
+# (relative) of its own; a model is symmetric when parts holding at least
+# SYMMETRY_MIN_AREA of the surface have twins (or sit on the plane).
+SYMMETRY_TOLERANCE: float = 0.01
+SYMMETRY_AREA: float = 0.1
+SYMMETRY_MIN_AREA: float = 0.5

@@ -1,0 +1,77 @@
+"""Mirror symmetry of a model's components: which parts are left, right or centre.
+
+Most rigs are symmetric, and the paper lists the lack of a symmetry criterion
+among its limits. A mirrored pair of parts (two legs, two ears) is what an
+artist makes into limbs that move on their own, so the clustering never merges
+a part that has a mirror twin into the central body, nor a left part with a
+right one.
+
+The plane is found among axis-aligned planes (models from libraries are
+authored axis-aligned) through the origin, the area-weighted centre or the
+bounding-box centre: the one whose reflection maps the most surface area onto
+components of the same area.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from usdrig import tolerances
+
+CENTRE, SIDE_A, SIDE_B = 1, 2, 4
+
+
+def sides(centroids: np.ndarray, areas: np.ndarray, diagonal: float) -> tuple[np.ndarray, int]:
+    """Side bit mask per component and the mirror axis (-1 if none).
+
+    Parameters
+    ----------
+    centroids : (C, 3) component centres
+    areas : (C,) component areas
+    diagonal : model bounding-box diagonal
+
+    Returns
+    -------
+    masks : (C,) int64
+        ``CENTRE`` for a part on the plane, ``SIDE_A`` / ``SIDE_B`` for a part
+        with a mirror twin on the negative / positive side, 0 for a part with
+        no twin (no constraint).
+    axis : int
+        0, 1 or 2 for the plane ``x``, ``y`` or ``z`` = centre, -1 when the
+        model is not symmetric enough (less than ``SYMMETRY_MIN_AREA`` of its
+        area matched).
+    """
+    c = centroids.shape[0]
+    masks = np.zeros(c, np.int64)
+    if c < 3:
+        return masks, -1
+    tol = tolerances.SYMMETRY_TOLERANCE * diagonal
+    lo, hi = centroids.min(axis=0), centroids.max(axis=0)
+    total = float(areas.sum()) or 1.0
+    tree = cKDTree(centroids)
+    best = (0.0, -1, None)
+    for axis in range(3):
+        # Candidate planes: the origin (library models are usually authored
+        # about it), the area-weighted centre and the bounding-box centre; a
+        # posed limb moves the last two, not the first.
+        weighted = float(np.average(centroids[:, axis], weights=np.maximum(areas, 1e-30)))
+        for mid in sorted({0.0, weighted, 0.5 * float(lo[axis] + hi[axis])}):
+            mirrored = centroids.copy()
+            mirrored[:, axis] = 2 * mid - mirrored[:, axis]
+            d, twin = tree.query(mirrored)
+            ratio = areas[twin] / np.maximum(areas, 1e-30)
+            ok = (d <= tol) & (np.abs(ratio - 1.0) < tolerances.SYMMETRY_AREA)
+            score = float(areas[ok].sum()) / total
+            if score > best[0]:
+                best = (score, axis, (mid, ok))
+    score, axis, found = best
+    if axis < 0 or score < tolerances.SYMMETRY_MIN_AREA:
+        return masks, -1
+    mid, ok = found
+    offset = centroids[:, axis] - mid
+    on_plane = np.abs(offset) <= tol
+    masks[ok & on_plane] = CENTRE
+    masks[ok & ~on_plane & (offset < 0)] = SIDE_A
+    masks[ok & ~on_plane & (offset > 0)] = SIDE_B
+    return masks, axis

@@ -1,0 +1,53 @@
+"""Mirror symmetry of components."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from test_clustering import make_input
+from usdrig.clustering import Criteria, collapse
+from usdrig.symmetry import CENTRE, SIDE_A, SIDE_B, sides
+
+
+def biped_centres() -> tuple[np.ndarray, np.ndarray]:
+    # torso, head on the plane; two legs and two arms mirrored across x = 0.
+    c = np.array(
+        [[0, 1.0, 0], [0, 1.6, 0], [-0.2, 0.5, 0], [0.2, 0.5, 0], [-0.5, 1.2, 0], [0.5, 1.2, 0]]
+    )
+    a = np.array([4.0, 1.0, 1.0, 1.0, 0.5, 0.5])
+    return c, a
+
+
+def test_sides_of_a_biped() -> None:
+    c, a = biped_centres()
+    masks, axis = sides(c, a, diagonal=2.0)
+    assert axis == 0
+    assert masks.tolist() == [CENTRE, CENTRE, SIDE_A, SIDE_B, SIDE_A, SIDE_B]
+
+
+def test_posed_limb_does_not_move_the_plane_off_the_origin() -> None:
+    c, a = biped_centres()
+    c = np.vstack([c, [[2.5, 1.2, 0.3]]])  # one extra asymmetric part far to one side
+    a = np.append(a, 0.2)
+    masks, axis = sides(c, a, diagonal=3.0)
+    assert axis == 0
+    assert masks[-1] == 0  # no twin: unconstrained
+    assert masks[2] == SIDE_A and masks[3] == SIDE_B
+
+
+def test_asymmetric_model_has_no_plane() -> None:
+    rng = np.random.default_rng(1)
+    masks, axis = sides(rng.random((20, 3)), rng.random(20) + 0.1, diagonal=1.7)
+    assert axis == -1 and not masks.any()
+
+
+def test_collapse_keeps_limbs_off_the_centre() -> None:
+    c, a = biped_centres()
+    edges = [[0, 1], [0, 2], [0, 3], [0, 4], [0, 5]]
+    touch = [[5, 5], [95, 95], [95, 95], [95, 95], [95, 95]]  # limbs deep in the torso
+    inp = make_input(c, edges, touch)
+    free = collapse(inp, Criteria(branch="", cycle=False, attach=0.5))
+    masks, _ = sides(c, a, diagonal=2.0)
+    kept = collapse(inp, Criteria(branch="", cycle=False, attach=0.5), sides=masks)
+    assert free.n_clusters == 2  # everything but the head merged into the torso
+    assert kept.n_clusters == 6
