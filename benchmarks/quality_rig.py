@@ -20,6 +20,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 from usdrig.pipeline import rig_file
 
 CHARACTERS = (
@@ -58,6 +60,15 @@ def measure(model: Path, gt: Path, out_dir: Path, rigeval: Path, components: str
         raise RuntimeError(f"rigeval failed on {out}: {proc.stderr.strip()[-2000:]}")
     rep = json.loads(proc.stdout)
     counts, g = rep.get("counts", {}), rep.get("gt", {})
+    # rigeval averages over every artist joint, IK pole targets and finger
+    # joints inside one rigid part included; a rigid rig is better judged by the
+    # artist joints that move some part.
+    gtd = json.loads(gt.read_text())
+    moving = {p["dominant_node"] for p in gtd["parts"]}
+    pos = np.array([j["bind_pos"] for j in gtd["joints"] if j["node"] in moving])
+    lo, hi = res.rig.model.scene.bbox
+    height = float(hi[1] - lo[1]) or 1.0
+    near = np.linalg.norm(pos[:, None] - res.rig.joint_positions[None], axis=2).min(axis=1)
     return {
         "model": model.name,
         "components": components,
@@ -69,6 +80,8 @@ def measure(model: Path, gt: Path, out_dir: Path, rigeval: Path, components: str
         "ari": g.get("ari"),
         "joint_err_gt_to_rig_pct": g.get("joint_err_gt_to_rig_pct"),
         "joint_err_rig_to_gt_pct": g.get("joint_err_rig_to_gt_pct"),
+        "moving_artist_joints": int(pos.shape[0]),
+        "joint_err_moving_pct": round(100 * float(near.mean()) / height, 2),
         "idle_joints": counts.get("skeleton_joints", 0) - counts.get("joints_moving_parts", 0),
         "structure": rep.get("structure", []),
         "character": model.name in CHARACTERS,
@@ -95,17 +108,18 @@ def main() -> int:
             print(f"measured {model.name}", file=sys.stderr)
     head = (
         "| model | parts | rig joints | artist joints | cut recall | cut precision | ARI "
-        "| joint err artist->rig % | joint err rig->artist % | idle joints |"
+        "| joint err artist->rig % | joint err rig->artist % | moving artist joints "
+        "| joint err moving->rig % | idle joints |"
     )
     print(head)
-    print("|" + " --- |" * 10)
+    print("|" + " --- |" * 12)
     for r in rows:
         star = " *" if r["character"] else ""
         print(
             f"| {r['model']}{star} | {r['parts']} | {r['rig_joints']} | {r['gt_joints']} "
             f"| {r['cut_recall']} | {r['cut_precision']} | {r['ari']} "
             f"| {r['joint_err_gt_to_rig_pct']} | {r['joint_err_rig_to_gt_pct']} "
-            f"| {r['idle_joints']} |"
+            f"| {r['moving_artist_joints']} | {r['joint_err_moving_pct']} | {r['idle_joints']} |"
         )
     bad = [r for r in rows if r["structure"]]
     for r in bad:
