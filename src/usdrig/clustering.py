@@ -49,6 +49,9 @@ class Criteria:
     # A.1 "the degree of N_i or N_j is greater than 2": "either" is the literal
     # reading, "both" the branch-preserving one, "" disables it.
     branch: str = "both"
+    # A.1 between two nodes on a mirror plane (the spine of a symmetric model:
+    # hips, chest, neck, head) too; False keeps the spine's segments apart.
+    branch_on_plane: bool = True
     cycle: bool = True  # A.2: the edge lies on a cycle
     min_area: float = 0.0  # A.3: a node's area below this fraction of the total area
     min_length: float = 0.0  # A.4: edge length below this fraction of the diagonal
@@ -171,7 +174,8 @@ class _State:
             return False
         di, dj = len(self.nbr[i]), len(self.nbr[j])
         if crit.branch == "both" and di > 2 and dj > 2:
-            return True
+            if crit.branch_on_plane or mask != _CENTRE_ONLY:
+                return True
         if crit.branch == "either" and (di > 2 or dj > 2):
             return True
         e = self.nbr[i][j]
@@ -222,6 +226,7 @@ class _State:
 
 # A cluster may not hold the centre and a side, or both sides, of a mirror-symmetric model.
 _MIXED_SIDES = frozenset({1 | 2, 1 | 4, 2 | 4, 1 | 2 | 4})
+_CENTRE_ONLY = 1
 
 
 def _bridges(n: int, edges: np.ndarray) -> set[tuple[int, int]]:
