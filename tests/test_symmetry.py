@@ -51,3 +51,19 @@ def test_collapse_keeps_limbs_off_the_centre() -> None:
     kept = collapse(inp, Criteria(branch="", cycle=False, attach=0.5), sides=masks)
     assert free.n_clusters == 2  # everything but the head merged into the torso
     assert kept.n_clusters == 6
+
+
+def test_spine_junctions_on_the_plane_stay_apart() -> None:
+    # chest (0) and hips (1) on the plane, each a junction with two mirrored limbs.
+    c = np.array(
+        [[0, 1.5, 0], [0, 1.0, 0], [-0.5, 1.5, 0], [0.5, 1.5, 0], [-0.2, 0.4, 0], [0.2, 0.4, 0]]
+    )
+    a = np.array([2.0, 2.0, 0.5, 0.5, 0.6, 0.6])
+    edges = [[0, 1], [0, 2], [0, 3], [1, 4], [1, 5]]
+    inp = make_input(c, edges)
+    masks, _ = sides(c, a, diagonal=2.0)
+    merged = collapse(inp, Criteria(branch="both", cycle=False), sides=masks)
+    kept = collapse(inp, Criteria(branch="both", branch_on_plane=False, cycle=False), sides=masks)
+    assert merged.labels[0] == merged.labels[1]
+    assert kept.labels[0] != kept.labels[1]
+    assert kept.n_clusters == 6
