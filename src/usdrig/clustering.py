@@ -58,6 +58,9 @@ class Criteria:
     # Ours: the smaller side of the contact is at least this fraction in
     # contact with the other (a bolt or plate sitting on its host); 0 disables.
     attach: float = 0.0
+    # Ours: a leaf node whose area is at most this fraction of its one
+    # neighbour's collapses into it; 0 disables.
+    leaf_ratio: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -169,10 +172,17 @@ class _State:
         return w1 * shape + w2 * length * (self.sum_lengths(i) + self.sum_lengths(j))
 
     def collapsible(self, i: int, j: int, crit: Criteria) -> bool:
+        di, dj = len(self.nbr[i]), len(self.nbr[j])
+        if crit.leaf_ratio > 0:
+            # A small leaf (an eye, a bolt) belongs to the part it sits on,
+            # whichever side of the mirror plane it is on.
+            if (di == 1 and self.area[i] <= crit.leaf_ratio * self.area[j]) or (
+                dj == 1 and self.area[j] <= crit.leaf_ratio * self.area[i]
+            ):
+                return True
         mask = self.side[i] | self.side[j]
         if mask in _MIXED_SIDES:
             return False
-        di, dj = len(self.nbr[i]), len(self.nbr[j])
         if crit.branch == "both" and di > 2 and dj > 2:
             if crit.branch_on_plane or mask != _CENTRE_ONLY:
                 return True

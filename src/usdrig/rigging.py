@@ -26,7 +26,11 @@ from usdrig.usdstage import unique_identifiers
 # The readings of the paper's collapse criteria that usdrig uses; docs/rigging.md
 # gives the readings measured against the artist rigs and why these won.
 HIGH_RESOLUTION = Criteria(
-    branch="both", branch_on_plane=False, cycle=False, attach=tolerances.ATTACH_FRACTION
+    branch="both",
+    branch_on_plane=False,
+    cycle=False,
+    attach=tolerances.ATTACH_FRACTION,
+    leaf_ratio=tolerances.LEAF_RATIO,
 )
 LOW_RESOLUTION = Criteria(
     branch="both",

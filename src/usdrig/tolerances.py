@@ -70,3 +70,10 @@ LOW_RES_MIN_LENGTH: float = 0.05
 SYMMETRY_TOLERANCE: float = 0.01
 SYMMETRY_AREA: float = 0.1
 SYMMETRY_MIN_AREA: float = 0.5
+
+# A leaf of the contact graph (one neighbour) with at most this fraction of
+# its neighbour's area collapses into it, across the mirror plane too (an eye
+# on a head). 0.05 lifted the Quaternius platformer's ARI from 0.0 to 0.27 and
+# Leela's from 0.50 to 0.54 and lost no cut on the other characters; 0.15 lost
+# George's recall (0.94 to 0.83). docs/rigging.md has the table.
+LEAF_RATIO: float = 0.05
