@@ -1,18 +1,26 @@
 """Run OpenUSD's validation framework (``pxr.UsdValidation``) on a stage.
 
 Every registered validator is run, as ``usdchecker`` does; each validation
-error becomes a :class:`Finding`. usdrig's own skinning rules will register
-into the same registry, so callers do not change when rules are added.
+error becomes a :class:`Finding`. usdrig's own UsdSkel rules
+(:mod:`usdrig.checks`) are validators in the same registry, named
+``usdrig.checks:<Rule>``: importing this module registers them, so callers do
+not change when rules are added.
 """
 
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from pxr import Usd, UsdValidation
 
+import usdrig.checks  # noqa: F401  (registers usdrig's validators before the registry is used)
 from usdrig.errors import UsdInputError
+
+if TYPE_CHECKING:
+    from usdrig.fix import FixResult
 
 _SEVERITY = {
     UsdValidation.ValidationErrorType.Error: "error",
@@ -58,20 +66,124 @@ def validate_stage(stage: Usd.Stage) -> list[Finding]:
     return sorted(findings)
 
 
-def validate_file(path: str | os.PathLike[str]) -> list[Finding]:
-    """Open *path* and validate it."""
+def open_stage(path: str | os.PathLike[str]) -> Usd.Stage:
+    """Open *path* as a stage; a file USD cannot read raises a one-line UsdInputError.
+
+    USD's own error text (a parser message with line and column, "crate
+    bootstrap section corrupt", ...) is kept, without the C++ function names.
+    """
+    if not os.path.isfile(path):
+        raise UsdInputError("file not found", file=path, hint="check the path")
     try:
         stage = Usd.Stage.Open(str(path))
-    except Exception as exc:  # Tf.ErrorException: the message is already one line
+    except Exception as exc:  # Tf.ErrorException, one "Error in ... : 'message'" per error
+        what, where = _usd_error_text(str(exc), str(path))
         raise UsdInputError(
-            f"USD cannot open the file ({' '.join(str(exc).split())[:200]})",
-            file=path,
-            hint="check that it is a valid .usd/.usda/.usdc/.usdz file",
+            what, file=path, where=where, hint="check that it is a valid USD file"
         ) from exc
     if stage is None:
         raise UsdInputError("USD cannot open the file", file=path)
-    return validate_stage(stage)
+    return stage
+
+
+_TF_MESSAGE = re.compile(r" : '(.*)'\s*$", re.S)
+_PARSER_AT = re.compile(r"^(?P<file>.*?):(?P<line>\d+):(?P<col>\d+): (?P<msg>.*)$", re.S)
+
+
+def _usd_error_text(text: str, path: str) -> tuple[str, str | None]:
+    """(what, where) from a Tf.ErrorException text: the first error's own message."""
+    messages = []
+    for chunk in text.split("Error in ")[1:]:
+        m = _TF_MESSAGE.search(chunk.strip())
+        if m:
+            messages.append(" ".join(m.group(1).split()))
+    first = next((m for m in messages if not m.startswith("Failed to open layer")), None)
+    if first is None:
+        return "USD cannot open the file (unknown format or not a USD file)", None
+    at = _PARSER_AT.match(first)
+    if at:
+        return f"USD cannot parse it: {at['msg']}", f"line {at['line']}, column {at['col']}"
+    first = first.replace(f"<{os.path.abspath(path)}>", "the file")
+    return f"USD cannot open the file: {first[:300]}", None
+
+
+def validate_file(path: str | os.PathLike[str]) -> list[Finding]:
+    """Open *path* and validate it."""
+    return validate_stage(open_stage(path))
 
 
 def errors(findings: list[Finding]) -> list[Finding]:
+    """The findings of severity ``error``."""
     return [f for f in findings if f.severity == "error"]
+
+
+def warnings(findings: list[Finding]) -> list[Finding]:
+    """The findings of severity ``warning``."""
+    return [f for f in findings if f.severity == "warning"]
+
+
+def counts(findings: list[Finding]) -> dict[str, int]:
+    """Number of findings per severity: ``{"error": e, "warning": w, "info": i}``."""
+    out = {"error": 0, "warning": 0, "info": 0}
+    for f in findings:
+        out[f.severity] = out.get(f.severity, 0) + 1
+    return out
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    """``usdrig check`` on one file: its findings (of the fixed file, with a fix) and the fix."""
+
+    file: str
+    findings: tuple[Finding, ...]
+    fix: FixResult | None = None
+
+    def failed(self, strict: bool = False) -> bool:
+        """Any error; with *strict*, any warning too."""
+        bad = ("error", "warning") if strict else ("error",)
+        return any(f.severity in bad for f in self.findings)
+
+    def to_json(self) -> dict:
+        out: dict = {
+            "file": self.file,
+            "findings": [
+                {"severity": f.severity, "rule": f.rule, "path": f.path, "message": f.message}
+                for f in self.findings
+            ],
+            "counts": counts(list(self.findings)),
+        }
+        if self.fix is not None:
+            out["fix"] = {
+                "output": str(self.fix.output),
+                "written": self.fix.written,
+                "changes": [
+                    {"path": c.path, "message": c.message, "fixed": c.fixed}
+                    for c in self.fix.changes
+                ],
+            }
+        return out
+
+
+def check_file(
+    path: str | os.PathLike[str],
+    *,
+    fix: bool = False,
+    in_place: bool = False,
+    out: str | os.PathLike[str] | None = None,
+) -> CheckResult:
+    """Validate *path*; with *fix*, repair it first (:func:`usdrig.fix.fix_file`) and
+    validate the repaired file.
+
+    Raises
+    ------
+    UsdInputError
+        The file cannot be opened.
+    OutputError
+        The fixed file cannot be written.
+    """
+    if not fix:
+        return CheckResult(str(path), tuple(validate_file(path)))
+    from usdrig.fix import fix_file
+
+    res = fix_file(path, out, in_place=in_place)
+    return CheckResult(str(path), tuple(validate_file(res.output)), res)
