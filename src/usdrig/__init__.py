@@ -9,4 +9,10 @@ try:
 except PackageNotFoundError:  # running from a source tree that was never installed
     __version__ = "0.0.0+unknown"
 
+# USD reads schema plugins once, when its schema registry is first used, so
+# usdrig's codeless schemas are registered as soon as usdrig is imported.
+from usdrig import schema as _schema  # noqa: E402
+
+_schema.register()
+
 __all__ = ["__version__"]

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from usdrig import usdskel
+from usdrig import schema, usdskel
 from usdrig.motion import Motion, local_transforms
 from usdrig.usdstage import StageSettings, create_stage, save_stage, valid_identifier
 
@@ -135,6 +135,7 @@ def motion_to_stage(motion: Motion, options: MotionOptions | None = None) -> Mot
     from pxr import UsdSkel  # local: keeps module import light for the CLI's --help
 
     UsdSkel.Root.Define(stage, root)
+    schema.author_provenance(stage.GetRootLayer(), root, schema.provenance_of_motion(motion))
     sk = motion.skeleton
     joints = usdskel.joint_paths(sk.names, sk.parents)
     t, q, s, rest_t = retime_and_place(motion, options)

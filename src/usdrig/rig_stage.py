@@ -2,8 +2,9 @@
 
 Layout (``<Root>`` from ``root_name`` or the model file's stem)::
 
-    /<Root>                 SkelRoot, default prim, kind = component
+    /<Root>                 SkelRoot, default prim, kind = component, UsdrigProvenanceAPI
     /<Root>/Skeleton        Skeleton: joints, bindTransforms, restTransforms
+                        (UsdrigSkeletonMappingAPI where the animation names source joints)
     /<Root>/Skeleton/Animation   SkelAnimation, only with a RigAnimation
     /<Root>/Geometry        Scope
     /<Root>/Geometry/<Mesh> one Mesh per source prim of the scene, in prim order
@@ -43,7 +44,7 @@ from pathlib import Path
 import numpy as np
 from pxr import Kind, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
-from usdrig import usdskel
+from usdrig import schema, usdskel
 from usdrig.rig import Rig
 from usdrig.usdstage import (
     StageSettings,
@@ -56,7 +57,7 @@ from usdrig.usdstage import (
 
 __all__ = ["RigAnimation", "mesh_names", "rest_translations", "rig_to_stage", "write_rig"]
 
-SOURCE_JOINTS_ATTR = "usdrig:sourceJoints"
+SOURCE_JOINTS_ATTR = schema.SOURCE_JOINTS  # declared by UsdrigSkeletonMappingAPI
 SOURCE_PRIM_ATTR = "usdrig:sourcePrim"
 
 # Quaternions further than this from unit length are a bug upstream, not float
@@ -340,7 +341,11 @@ def _author_meshes(layer: Sdf.Layer, geom_path: str, skel_path: str, rig: Rig) -
 
 
 def rig_to_stage(
-    rig: Rig, *, root_name: str = "", animation: RigAnimation | None = None
+    rig: Rig,
+    *,
+    root_name: str = "",
+    animation: RigAnimation | None = None,
+    source_motion: str | os.PathLike[str] | None = None,
 ) -> Usd.Stage:
     """Build an in-memory UsdSkel stage of *rig* (layout in the module docstring).
 
@@ -357,6 +362,9 @@ def rig_to_stage(
         SkelAnimation sampled at time codes ``0 .. F-1`` and the stage gets
         ``timeCodesPerSecond = framesPerSecond = fps``; without it the stage is
         static, in the rest pose.
+    source_motion : path-like, optional
+        The motion file the animation came from, recorded (as given) in the
+        provenance (``usdrig.schema``) with the model file and rig settings.
 
     Returns
     -------
@@ -382,6 +390,9 @@ def rig_to_stage(
     stage = create_stage(settings, default_prim=name)
     root_prim = UsdSkel.Root.Define(stage, root).GetPrim()
     Usd.ModelAPI(root_prim).SetKind(Kind.Tokens.component)
+    schema.author_provenance(
+        stage.GetRootLayer(), root, schema.provenance_of_rig(rig, source_motion)
+    )
 
     # 2. Skeleton: bind pose = the joints' pivots in model space, no rotation.
     joints = usdskel.joint_paths(rig.joint_names, rig.joint_parents)
@@ -412,12 +423,7 @@ def rig_to_stage(
         )
         usdskel.bind_animation(skel, anim_path)
         if animation.source_joints:
-            skel.GetPrim().CreateAttribute(
-                SOURCE_JOINTS_ATTR,
-                Sdf.ValueTypeNames.TokenArray,
-                custom=True,
-                variability=Sdf.VariabilityUniform,
-            ).Set(Vt.TokenArray(list(animation.source_joints)))
+            schema.author_source_joints(stage.GetRootLayer(), skel_path, animation.source_joints)
 
     # 4. Geometry: one Mesh per source prim, bound to the Skeleton.
     _author_meshes(stage.GetRootLayer(), f"{root}/Geometry", skel_path, rig)
@@ -430,6 +436,7 @@ def write_rig(
     *,
     root_name: str = "",
     animation: RigAnimation | None = None,
+    source_motion: str | os.PathLike[str] | None = None,
 ) -> Path:
     """Build the stage of *rig* (see :func:`rig_to_stage`) and save it atomically.
 
@@ -442,5 +449,5 @@ def write_rig(
         Unknown extension, missing folder, or USD could not write the file.
     """
     target = check_output_path(out_path)  # fail before the work on a bad target
-    stage = rig_to_stage(rig, root_name=root_name, animation=animation)
+    stage = rig_to_stage(rig, root_name=root_name, animation=animation, source_motion=source_motion)
     return save_stage(stage, target)

@@ -1,0 +1,281 @@
+"""The pipeline API: one call rigs a model, runs the hooks and writes the stage.
+
+:func:`rig` is what a pipeline hook, a farm job or a DCC script calls; the
+command line is not involved. It reads the model (a file, or a ``Usd.Stage``
+that is already open), splits it into components, rigs it, runs the
+extension hooks (:mod:`usdrig.hooks`), builds the UsdSkel stage, validates it
+with every ``pxr.UsdValidation`` validator and, if asked, writes it
+atomically. It returns a frozen :class:`Result`.
+
+Example, on the procedural demo robot:
+
+>>> import tempfile
+>>> from pathlib import Path
+>>> from usdrig import api, demo
+>>> tmp = tempfile.TemporaryDirectory()
+>>> robot, walk = demo.write_demo_inputs(tmp.name)
+>>> result = api.rig(robot, output=Path(tmp.name) / "robot_rig.usda")
+>>> result.output.name, result.output.is_file()
+('robot_rig.usda', True)
+>>> result.rig.n_joints > 1, result.mapping is None, result.warnings
+(True, True, ())
+>>> prim = result.stage.GetDefaultPrim()
+>>> prim.GetTypeName(), prim.HasAPI("UsdrigProvenanceAPI")
+('SkelRoot', True)
+>>> prim.GetAttribute("usdrig:componentMode").Get()
+'islands'
+>>> list(result.timings)[:4]
+['read', 'components', 'sampling', 'contact_graph']
+>>> tmp.cleanup()
+
+Motion
+------
+Retargeting a clip onto the rig needs the joint mapping (rig joints to the
+clip's joints), which the retargeting release brings; it will fill
+``Result.mapping`` and bind the retargeted clip to the Skeleton. Until then a
+``motion`` argument is refused with a :class:`~usdrig.errors.UsdrigError`
+before any work, rather than silently writing a rig without the clip or a clip
+without the rig. Convert a clip alone with :func:`usdrig.motion_stage.write_motion`.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from types import MappingProxyType
+
+from pxr import Usd
+
+from usdrig import hooks as _hooks
+from usdrig.components import MODES, split
+from usdrig.errors import InputError, OutputError, UsdrigError
+from usdrig.io import load_scene
+from usdrig.io.usd import USD_EXTENSIONS, read_usd
+from usdrig.rig import Rig
+from usdrig.rig_stage import rig_to_stage
+from usdrig.rigging import RigOptions, RigResult, rig_model
+from usdrig.usdstage import check_output_path, save_stage
+from usdrig.validate import Finding, validate_file, validate_stage
+
+__all__ = ["Options", "Result", "rig"]
+
+
+@dataclass(frozen=True)
+class Options:
+    """How :func:`rig` rigs and writes a model."""
+
+    components: str = "islands"  # "islands" or "prims" (see usdrig.components)
+    epsilon: float | None = None  # contact distance, fraction of the diagonal; None: default
+    root_name: str = ""  # SkelRoot name of a standalone rig; "" derives it from the file
+    rig: RigOptions = field(default_factory=RigOptions)  # everything else of the method
+
+    def __post_init__(self) -> None:
+        if self.components not in MODES:
+            raise ValueError(f"components must be one of {MODES}, got {self.components!r}")
+        if self.epsilon is not None and not (self.epsilon > 0):
+            raise ValueError(f"epsilon must be positive, got {self.epsilon!r}")
+
+    def rig_options(self) -> RigOptions:
+        """The :class:`~usdrig.rigging.RigOptions` to rig with (``epsilon`` applied)."""
+        return self.rig if self.epsilon is None else replace(self.rig, epsilon=self.epsilon)
+
+
+@dataclass(frozen=True)
+class Result:
+    """What :func:`rig` made."""
+
+    stage: Usd.Stage  # the stage written to ``output``, or to be written
+    rig: Rig
+    # The joint mapping onto the motion's skeleton: None until the retargeting
+    # release, which fills it when a motion is given.
+    mapping: object | None
+    warnings: tuple[str, ...]  # the reader's, the rig's, the layer's and the hooks'
+    timings: Mapping[str, float]  # step -> seconds, in the order the steps ran
+    output: Path | None  # the written file, None when nothing was written
+    details: RigResult  # the rigging stages' products (samples, contact graph, clusters)
+
+
+def rig(
+    model: str | os.PathLike[str] | Usd.Stage,
+    motion: str | os.PathLike[str] | None = None,
+    *,
+    output: str | os.PathLike[str] | None = None,
+    options: Options | None = None,
+    as_layer: bool = False,
+    hooks: bool = True,
+    validate: bool = True,
+    progress: Callable[[str], None] | None = None,
+) -> Result:
+    """Rig *model* and build (and optionally write) its UsdSkel stage.
+
+    Steps, each timed in ``Result.timings``: ``read``, ``components``, the
+    rigging stages (``sampling``, ``contact_graph``, ``clustering``,
+    ``tree``), the ``usdrig.post_rig`` hooks (``post_rig:<name>``), ``stage``,
+    the ``usdrig.pre_write`` hooks (``pre_write:<name>``), ``validate`` and
+    ``write``.
+
+    Parameters
+    ----------
+    model : path-like or Usd.Stage
+        A glTF/GLB or USD file, or an open stage (read as it is).
+    motion : path-like, optional
+        A BVH clip to retarget onto the rig. Not in this version: giving one
+        raises (see the module docstring).
+    output : path-like, optional
+        Write the stage here, atomically (``.usda``, ``.usdc`` or ``.usd``);
+        checked before any work. None keeps it in memory.
+    options : Options, optional
+        Component mode, contact epsilon, SkelRoot name, the method's settings.
+    as_layer : bool
+        For a USD model: write only the rig, as a layer over the untouched
+        model file (:mod:`usdrig.layer_output`). The model must be a file (or a
+        stage opened from one).
+    hooks : bool
+        Run the entry-point hooks of :mod:`usdrig.hooks` (default True).
+    validate : bool
+        Validate the stage before writing and refuse to write it with errors
+        (for ``as_layer``, errors the input has on its own do not count).
+    progress : callable, optional
+        Receives one short message per step.
+
+    Returns
+    -------
+    Result
+
+    Raises
+    ------
+    UsdrigError
+        A motion was given; a hook failed; the stage fails validation.
+    InputError
+        The model cannot be read or has fewer than two components; ``as_layer``
+        with a model that is not a USD file.
+    OutputError
+        A bad output path; writing failed.
+    """
+    opts = options or Options()
+    say = progress or (lambda _msg: None)
+    if motion is not None:
+        raise UsdrigError(
+            "retargeting a motion onto the rig is not in this version: there is no joint "
+            "mapping yet",
+            file=motion,
+            hint="call rig(model) for the rig alone and usdrig.motion_stage.write_motion "
+            "for the clip alone",
+        )
+    target = check_output_path(output) if output is not None else None
+    timings: dict[str, float] = {}
+
+    # 1. Read and split.
+    t0 = time.perf_counter()
+    if isinstance(model, Usd.Stage):
+        scene = read_usd(model)
+        model_text = model.GetRootLayer().identifier
+        layer_input = model.GetRootLayer().realPath
+    else:
+        scene = load_scene(model)
+        model_text = os.fspath(model)
+        layer_input = model_text
+    timings["read"] = time.perf_counter() - t0
+    if as_layer:
+        _check_layer_input(scene.format, layer_input, model_text)
+    t0 = time.perf_counter()
+    components = split(scene, opts.components)
+    timings["components"] = time.perf_counter() - t0
+    say(
+        f"read {model_text}: {scene.triangles.shape[0]} triangles, "
+        f"{components.n_components} components ({opts.components})"
+    )
+
+    # 2. Rig.
+    rig_opts = opts.rig_options()
+    details = rig_model(components, rig_opts)
+    timings.update(details.timings)
+    rigged = details.rig
+    say(f"rigged: {rigged.n_joints} joints")
+    context = _hooks.HookContext(
+        model=model_text,
+        motion="",
+        output=target,
+        components=opts.components,
+        component_count=components.n_components,
+        epsilon=float(rig_opts.epsilon),
+        as_layer=as_layer,
+    )
+    warnings = [*scene.warnings, *rigged.warnings]
+    if hooks:
+        warnings.extend(_hooks.run(_hooks.POST_RIG, details, context, timings))
+
+    # 3. Stage.
+    t0 = time.perf_counter()
+    if as_layer:
+        from usdrig.layer_output import rig_layer
+
+        built = rig_layer(details, layer_input, anchor=target)
+        stage = built.stage
+        warnings.extend(built.warnings)
+    else:
+        stage = rig_to_stage(rigged, root_name=opts.root_name)
+    timings["stage"] = time.perf_counter() - t0
+    if hooks:
+        warnings.extend(_hooks.run(_hooks.PRE_WRITE, stage, context, timings))
+
+    # 4. Validate, write.
+    if validate:
+        t0 = time.perf_counter()
+        findings = _new_findings(stage, layer_input if as_layer else None)
+        timings["validate"] = time.perf_counter() - t0
+        _refuse_errors(findings, target)
+        warnings.extend(f"USD validation: {f.one_line()}" for f in findings)
+    if target is not None:
+        t0 = time.perf_counter()
+        save_stage(stage, target)
+        timings["write"] = time.perf_counter() - t0
+        say(f"wrote {target}")
+    return Result(
+        stage=stage,
+        rig=rigged,
+        mapping=None,
+        warnings=tuple(warnings),
+        timings=MappingProxyType(timings),
+        output=target,
+        details=details,
+    )
+
+
+def _check_layer_input(fmt: str, path: str, model_text: str) -> None:
+    if f".{fmt}" not in USD_EXTENSIONS:
+        raise InputError(
+            f"a rig layer goes over a USD file, and this model is {fmt}",
+            file=model_text,
+            hint="write a standalone rig (without as_layer / --as-layer)",
+        )
+    if not path:
+        raise InputError(
+            "a rig layer sublayers the model's file, and this stage has no file "
+            "(its root layer is in memory)",
+            file=model_text,
+            hint="save the stage first, or write a standalone rig",
+        )
+
+
+def _new_findings(stage: Usd.Stage, layer_input: str | None) -> list[Finding]:
+    """Validation findings of *stage*, less those its sublayered input has on its own."""
+    findings = validate_stage(stage)
+    if layer_input is None:
+        return findings
+    baseline = set(validate_file(layer_input))
+    return [f for f in findings if f not in baseline]
+
+
+def _refuse_errors(findings: list[Finding], target: Path | None) -> None:
+    errs = [f for f in findings if f.severity == "error"]
+    if errs:
+        raise OutputError(
+            f"the stage fails USD validation with {len(errs)} errors (first: {errs[0].one_line()})",
+            file=target,
+            hint="nothing was written; if a usdrig.pre_write hook edits the stage, try "
+            "hooks=False, otherwise report it",
+        )
