@@ -258,22 +258,35 @@ def test_output_is_byte_identical_across_runs(shared_data: Path, tmp_path: Path,
 
 
 def test_output_is_byte_identical_in_another_process(shared_data: Path, tmp_path: Path) -> None:
-    # A separate process has another string hash seed: output that depended on
-    # set or dict order of strings would differ here.
+    """Two processes with different string hash seeds write the same bytes.
+
+    Output that depended on set or dict order of strings would differ here.
+    Across processes with different histories only the text format is
+    compared: a crate file's spec order follows SdfPath hashes, which depend on
+    the order paths were first made in the process (docs/rigging.md).
+    """
     model = shared_data / "meshes" / "quaternius-mech" / "Leela.glb"
-    a, b = tmp_path / "in_process.usdc", tmp_path / "subprocess.usdc"
-    assert run_cli("rig", model, a, "--quiet")[0] == 0
-    env = dict(os.environ, PYTHONHASHSEED="4242")
-    proc = subprocess.run(
-        [sys.executable, "-m", "usdrig", "rig", str(model), str(b), "--quiet"],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=300,
-    )
-    assert proc.returncode == 0, proc.stderr
-    assert "Traceback" not in proc.stderr
+
+    def fresh(out: Path, seed: str) -> None:
+        env = dict(os.environ, PYTHONHASHSEED=seed)
+        proc = subprocess.run(
+            [sys.executable, "-m", "usdrig", "rig", str(model), str(out), "--quiet"],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=300,
+        )
+        assert proc.returncode == 0, proc.stderr
+        assert "Traceback" not in proc.stderr
+
+    a, b = tmp_path / "seed1.usdc", tmp_path / "seed2.usdc"
+    fresh(a, "1")
+    fresh(b, "4242")
     assert a.read_bytes() == b.read_bytes()
+    text_in, text_out = tmp_path / "in_process.usda", tmp_path / "subprocess.usda"
+    assert run_cli("rig", model, text_in, "--quiet")[0] == 0
+    fresh(text_out, "7")
+    assert text_in.read_bytes() == text_out.read_bytes()
 
 
 # -- refusals -----------------------------------------------------------------------------

@@ -272,7 +272,9 @@ def test_animation_rotates_a_joint_about_its_pivot(tmp_path: Path) -> None:
     anim = UsdSkel.Animation(stage.GetPrimAtPath("/three_boxes/Skeleton/Animation"))
     assert anim.GetRotationsAttr().GetTimeSamples() == [0.0, 1.0, 2.0, 3.0, 4.0]
     src = skel.GetAttribute(SOURCE_JOINTS_ATTR)
-    assert src.IsCustom() and src.GetVariability() == Sdf.VariabilityUniform
+    # Declared by usdrig's schema, so not custom.
+    assert not src.IsCustom() and src.GetVariability() == Sdf.VariabilityUniform
+    assert skel.GetPrim().HasAPI("UsdrigSkeletonMappingAPI")
     assert list(src.Get()) == ["Hips", "LeftArm", ""]
 
     body, arm = mesh_prims(stage)

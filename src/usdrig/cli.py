@@ -1,6 +1,6 @@
 """The ``usdrig`` command line.
 
-Subcommands: ``inspect``, ``motion``, ``demo``. The bare form
+Subcommands: ``inspect``, ``rig``, ``check``, ``motion``, ``demo``. The bare form
 ``usdrig IN MOTION OUT`` is the main job (rig a model and retarget a clip onto
 it). Errors a user can act on print one line and exit 2 (bad input) or 1; an
 unexpected failure prints one line asking for a report (``--debug`` or
@@ -19,19 +19,21 @@ from collections.abc import Sequence
 from usdrig import __version__
 from usdrig.errors import UsdrigError
 
-SUBCOMMANDS = ("inspect", "rig", "motion", "demo")
+SUBCOMMANDS = ("inspect", "rig", "motion", "check", "demo")
 
 MAIN_EPILOG = """\
 commands:
   inspect MODEL          what a glTF/GLB/USD model holds (components, bbox, units)
   rig MODEL OUT.usda     build a skeleton over the model's parts, bind them rigidly
   motion IN.bvh OUT.usda convert a BVH clip to a UsdSkel Skeleton + SkelAnimation
+  check STAGE...         validate USD stages (OpenUSD's validators and usdrig's UsdSkel rules)
   demo --inputs DIR      write a procedural robot and walk, convert the walk
 
 examples:
   usdrig inspect robot.glb --json
   usdrig rig robot.glb robot_rig.usda
   usdrig motion walk.bvh walk.usda --meters-per-unit 1
+  usdrig check walk.usda robot_rig.usda --strict
   usdrig demo --inputs demo
 
 Run 'usdrig COMMAND --help' for a command's options.
@@ -107,6 +109,12 @@ def _parser_rig(sub: argparse._SubParsersAction) -> None:
         metavar="E",
         help="contact distance as a fraction of the bounding-box diagonal (default 0.005)",
     )
+    p.add_argument(
+        "--as-layer",
+        action="store_true",
+        help="USD models only: write only the rig, as a layer whose sublayer is the "
+        "untouched input (meshes keep their paths, bound by overs)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress output")
 
 
@@ -151,6 +159,40 @@ def _parser_motion(sub: argparse._SubParsersAction) -> None:
         help="stage metres per unit (default: the clip's); translations are rescaled",
     )
     p.add_argument("--quiet", action="store_true", help="no progress output")
+
+
+def _parser_check(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "check",
+        help="validate USD stages (UsdValidation + usdrig's UsdSkel rules)",
+        description="Run every registered pxr.UsdValidation validator, usdrig's UsdSkel rules "
+        "among them (usdrig.checks:*), and print one finding per line: severity, rule, prim "
+        "path, message. Exit 1 if any error (with --strict: any warning), 2 if a file cannot "
+        "be read, 0 otherwise. --fix repairs what is safe (normalises joint weights, applies "
+        "a missing SkelBindingAPI, authors missing stage metadata with the values readers "
+        "already assume, sets defaultPrim to the only root prim), says what it changed, and "
+        "checks the repaired file; the input is only written with --in-place.",
+        epilog="examples:\n  usdrig check walk.usda\n  usdrig check *.usda --strict --json\n"
+        "  usdrig check model.usda --fix                   # writes model.fixed.usda\n"
+        "  usdrig check model.usda --fix -o repaired.usdc\n"
+        "  usdrig check model.usda --fix --in-place",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("stages", nargs="+", metavar="STAGE", help=".usd, .usda, .usdc or .usdz files")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--strict", action="store_true", help="warnings fail too (exit 1)")
+    p.add_argument("--fix", action="store_true", help="repair what is safe, then re-check")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument(
+        "--in-place", action="store_true", help="with --fix: overwrite the input (atomically)"
+    )
+    where.add_argument(
+        "-o",
+        "--output",
+        metavar="OUT",
+        default=None,
+        help="with --fix: write the repaired stage here (default STEM.fixed.EXT beside it)",
+    )
 
 
 def _parser_demo(sub: argparse._SubParsersAction) -> None:
@@ -198,6 +240,7 @@ def build_parser() -> argparse.ArgumentParser:
     _parser_inspect(sub)
     _parser_rig(sub)
     _parser_motion(sub)
+    _parser_check(sub)
     _parser_demo(sub)
     return parser
 
@@ -214,14 +257,14 @@ def cmd_inspect(args: argparse.Namespace) -> int:
 
 
 def cmd_rig(args: argparse.Namespace) -> int:
-    from usdrig.pipeline import rig_file
+    from usdrig.api import Options, rig
 
     con = Console(args.quiet)
-    res = rig_file(
+    res = rig(
         args.model,
-        args.out,
-        components=args.components,
-        epsilon=args.epsilon,
+        output=args.out,
+        options=Options(components=args.components, epsilon=args.epsilon),
+        as_layer=args.as_layer,
         progress=con.progress,
     )
     for w in res.warnings:
@@ -253,6 +296,50 @@ def cmd_motion(args: argparse.Namespace) -> int:
         f"{res.fps:g} fps, {len(res.warnings)} warnings"
     )
     return 0
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    from usdrig.errors import InputError
+    from usdrig.validate import check_file, counts
+
+    if (args.in_place or args.output) and not args.fix:
+        raise InputError("--in-place and -o/--output only go with --fix")
+    if args.output and len(args.stages) > 1:
+        raise InputError("-o/--output takes one STAGE", hint="use --in-place or the default names")
+    code, files, total = 0, [], counts([])
+    for path in args.stages:
+        try:
+            res = check_file(path, fix=args.fix, in_place=args.in_place, out=args.output)
+        except UsdrigError as err:
+            code = max(code, err.exit_code)
+            files.append({"file": path, "error": err.one_line()})
+            if not args.json:
+                print(f"usdrig: error: {err.one_line()}", file=sys.stderr)
+            continue
+        files.append(res.to_json())
+        n = counts(list(res.findings))
+        total = {k: total.get(k, 0) + v for k, v in n.items()}
+        code = max(code, int(res.failed(args.strict)))
+        if args.json:
+            continue
+        if res.fix is not None:
+            for c in res.fix.changes:
+                print(f"{path}: {c.one_line()}")
+            if res.fix.written:
+                k = res.fix.n_fixed
+                changes = f"{k} change{'' if k == 1 else 's'}"
+                print(f"{path}: wrote {res.fix.output} ({changes}); checking it")
+            else:
+                print(f"{path}: nothing to fix, left unchanged; checking it")
+        shown = res.fix.output if res.fix is not None else path
+        for f in res.findings:
+            print(f"{shown}: {f.one_line()}")
+        tally = ", ".join(f"{n[k]} {k}{'' if n[k] == 1 else 's'}" for k in ("error", "warning"))
+        print(f"{shown}: {tally}")
+    if args.json:
+        doc = {"files": files, "counts": total, "strict": args.strict, "exit_code": code}
+        print(json.dumps(doc, indent=1, sort_keys=True))
+    return code
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -292,7 +379,13 @@ def cmd_main_job(argv: Sequence[str]) -> int:
     )
 
 
-COMMANDS = {"inspect": cmd_inspect, "rig": cmd_rig, "motion": cmd_motion, "demo": cmd_demo}
+COMMANDS = {
+    "inspect": cmd_inspect,
+    "rig": cmd_rig,
+    "motion": cmd_motion,
+    "check": cmd_check,
+    "demo": cmd_demo,
+}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
