@@ -16,7 +16,7 @@ from usdrig.io.usd import read_usd
 from usdrig.layer_output import rig_layer, write_rig_layer
 from usdrig.rig import Rig
 from usdrig.rig_stage import RigAnimation, rest_translations
-from usdrig.validate import Finding, validate_file, validate_stage
+from usdrig.validate import Finding, validate_stage
 
 # A unit box: 8 corners, 12 outward-facing triangles (as 6 quads here).
 CORNERS = [(x, y, z) for x in (0, 1) for y in (0, 1) for z in (0, 1)]
@@ -88,8 +88,7 @@ def box_rig(model_path: Path) -> Rig:
 
 
 def new_findings(stage: Usd.Stage, input_path: Path) -> list[Finding]:
-    base = set(validate_file(input_path))
-    return [f for f in validate_stage(stage) if f not in base]
+    return api.new_findings(stage, input_path)
 
 
 def digest(paths: list[str]) -> dict[str, str]:

@@ -41,6 +41,7 @@ without the rig. Convert a clip alone with :func:`usdrig.motion_stage.write_moti
 from __future__ import annotations
 
 import os
+import re
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
@@ -225,7 +226,7 @@ def rig(
     # 4. Validate, write.
     if validate:
         t0 = time.perf_counter()
-        findings = _new_findings(stage, layer_input if as_layer else None)
+        findings = new_findings(stage, layer_input if as_layer else None)
         timings["validate"] = time.perf_counter() - t0
         _refuse_errors(findings, target)
         warnings.extend(f"USD validation: {f.one_line()}" for f in findings)
@@ -261,13 +262,24 @@ def _check_layer_input(fmt: str, path: str, model_text: str) -> None:
         )
 
 
-def _new_findings(stage: Usd.Stage, layer_input: str | None) -> list[Finding]:
+def new_findings(stage: Usd.Stage, layer_input: str | os.PathLike[str] | None) -> list[Finding]:
     """Validation findings of *stage*, less those its sublayered input has on its own."""
     findings = validate_stage(stage)
     if layer_input is None:
         return findings
-    baseline = set(validate_file(layer_input))
-    return [f for f in findings if f not in baseline]
+    baseline = {_finding_key(f) for f in validate_file(layer_input)}
+    return [f for f in findings if _finding_key(f) not in baseline]
+
+
+_ABS_PATH = re.compile(r"/[^\s'\"@<>]+")
+
+
+def _finding_key(f: Finding) -> tuple[str, str, str, str]:
+    """A finding with the file paths in its message resolved, so that the input
+    seen through the rig layer's relative sublayer (perhaps via a symlinked
+    folder) compares equal to the input opened on its own."""
+    msg = _ABS_PATH.sub(lambda m: os.path.realpath(m.group(0)), f.message)
+    return (f.severity, f.rule, f.path, msg)
 
 
 def _refuse_errors(findings: list[Finding], target: Path | None) -> None:
