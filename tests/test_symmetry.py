@@ -67,3 +67,41 @@ def test_spine_junctions_on_the_plane_stay_apart() -> None:
     assert merged.labels[0] == merged.labels[1]
     assert kept.labels[0] != kept.labels[1]
     assert kept.n_clusters == 6
+
+
+def test_nested_shells_on_the_plane_merge_but_stacked_segments_do_not() -> None:
+    # Two head shells (0, 1) nested at one centre, a neck below (2) on the
+    # plane; each is a junction because mirrored ears (3, 4) and arms (5, 6) touch them.
+    c = np.array(
+        [
+            [0, 2.0, 0],
+            [0, 2.02, 0],
+            [0, 1.2, 0],
+            [-0.6, 2.0, 0],
+            [0.6, 2.0, 0],
+            [-0.8, 1.2, 0],
+            [0.8, 1.2, 0],
+        ]
+    )
+    a = np.array([3.0, 3.2, 3.0, 0.4, 0.4, 0.5, 0.5])
+    edges = [[0, 1], [0, 2], [1, 2], [0, 3], [1, 4], [2, 5], [2, 6], [0, 4], [1, 3]]
+    inp = make_input(c, edges)
+    inp = type(inp)(**{**inp.__dict__, "areas": a})
+    masks, _ = sides(c, a, diagonal=3.0)
+    crit = Criteria(branch="both", branch_on_plane=False, nested=0.25, cycle=False)
+    res = collapse(inp, crit, sides=masks)
+    assert res.labels[0] == res.labels[1]  # the shells merged
+    assert res.labels[0] != res.labels[2]  # the neck did not
+
+
+def test_a_small_mirrored_leaf_joins_the_part_of_the_plane_it_sits_on() -> None:
+    # A head (0) on the plane with two small mirrored ears (1, 2), each touching only the head.
+    c = np.array([[0, 2.0, 0], [-0.5, 2.2, 0], [0.5, 2.2, 0]])
+    a = np.array([10.0, 0.2, 0.2])
+    inp = make_input(c, [[0, 1], [0, 2]])
+    inp = type(inp)(**{**inp.__dict__, "areas": a})
+    masks, _ = sides(c, a, diagonal=2.0)
+    apart = collapse(inp, Criteria(branch="", cycle=False), sides=masks)
+    joined = collapse(inp, Criteria(branch="", cycle=False, leaf_ratio=0.05), sides=masks)
+    assert apart.n_clusters == 3
+    assert joined.n_clusters == 1

@@ -52,14 +52,19 @@ class Criteria:
     # A.1 between two nodes on a mirror plane (the spine of a symmetric model:
     # hips, chest, neck, head) too; False keeps the spine's segments apart.
     branch_on_plane: bool = True
+    # ...except two nested parts of similar area (at least half the larger's)
+    # whose centres are closer than this fraction of the sum of their
+    # sphere-equivalent radii, e.g. a head's inner and outer shell.
+    nested: float = 0.0
     cycle: bool = True  # A.2: the edge lies on a cycle
     min_area: float = 0.0  # A.3: a node's area below this fraction of the total area
     min_length: float = 0.0  # A.4: edge length below this fraction of the diagonal
     # Ours: the smaller side of the contact is at least this fraction in
     # contact with the other (a bolt or plate sitting on its host); 0 disables.
     attach: float = 0.0
-    # Ours: a leaf node whose area is at most this fraction of its one
-    # neighbour's collapses into it; 0 disables.
+    # Ours: a mirrored leaf (one neighbour) on a part of the mirror plane, with
+    # at most this fraction of its area, collapses into it despite the
+    # symmetry rule; 0 disables.
     leaf_ratio: float = 0.0
 
 
@@ -173,19 +178,27 @@ class _State:
 
     def collapsible(self, i: int, j: int, crit: Criteria) -> bool:
         di, dj = len(self.nbr[i]), len(self.nbr[j])
-        if crit.leaf_ratio > 0:
-            # A small leaf (an eye, a bolt) belongs to the part it sits on,
-            # whichever side of the mirror plane it is on.
-            if (di == 1 and self.area[i] <= crit.leaf_ratio * self.area[j]) or (
-                dj == 1 and self.area[j] <= crit.leaf_ratio * self.area[i]
-            ):
-                return True
         mask = self.side[i] | self.side[j]
         if mask in _MIXED_SIDES:
+            # One exception: a mirrored part that is a small leaf on a part of
+            # the plane (an ear or an eye on a head) belongs to it.
+            if crit.leaf_ratio > 0 and mask in (_CENTRE_ONLY | 2, _CENTRE_ONLY | 4):
+                for leaf, host in ((i, j), (j, i)):
+                    if (
+                        self._mirrored_leaf_on_plane(leaf, host)
+                        and self.area[leaf] <= crit.leaf_ratio * self.area[host]
+                    ):
+                        return True
             return False
         if crit.branch == "both" and di > 2 and dj > 2:
             if crit.branch_on_plane or mask != _CENTRE_ONLY:
                 return True
+            if crit.nested > 0:
+                small, large = sorted((self.area[i], self.area[j]))
+                r = math.sqrt(small / (4 * math.pi)) + math.sqrt(large / (4 * math.pi))
+                # Shells of one thing are alike in size; a turret on a hull is not.
+                if small >= 0.5 * large and math.dist(self.xyz[i], self.xyz[j]) < crit.nested * r:
+                    return True
         if crit.branch == "either" and (di > 2 or dj > 2):
             return True
         e = self.nbr[i][j]
@@ -202,14 +215,27 @@ class _State:
                 return True
         return False
 
+    def _mirrored_leaf_on_plane(self, leaf: int, host: int) -> bool:
+        return (
+            len(self.nbr[leaf]) == 1
+            and self.side[leaf] in (_SIDE_BITS_A, _SIDE_BITS_B)
+            and bool(self.side[host] & _CENTRE_ONLY)
+            and not self.side[host] & (_SIDE_BITS_A | _SIDE_BITS_B)
+        )
+
     def merge(self, i: int, j: int, cost: float) -> None:
         """Merge j into i."""
+        side = self.side[i] | self.side[j]
+        for leaf, host in ((i, j), (j, i)):
+            # An ear absorbed by a head leaves the head a part of the plane.
+            if self._mirrored_leaf_on_plane(leaf, host):
+                side = self.side[host]
         self.pos[i] = 0.5 * (self.pos[i] + self.pos[j])
         self.xyz[i] = tuple(self.pos[i].tolist())
         self.q[i] += self.q[j]
         self.area[i] += self.area[j]
         self.samples[i] += self.samples[j]
-        self.side[i] |= self.side[j]
+        self.side[i] = side
         self.nbr[i].pop(j, None)  # preset merges join nodes that need not touch
         self.nbr[j].pop(i, None)
         for k, ej in self.nbr[j].items():
@@ -237,6 +263,7 @@ class _State:
 # A cluster may not hold the centre and a side, or both sides, of a mirror-symmetric model.
 _MIXED_SIDES = frozenset({1 | 2, 1 | 4, 2 | 4, 1 | 2 | 4})
 _CENTRE_ONLY = 1
+_SIDE_BITS_A, _SIDE_BITS_B = 2, 4
 
 
 def _bridges(n: int, edges: np.ndarray) -> set[tuple[int, int]]:

@@ -28,9 +28,10 @@ from usdrig.usdstage import unique_identifiers
 HIGH_RESOLUTION = Criteria(
     branch="both",
     branch_on_plane=False,
+    nested=tolerances.NESTED_FRACTION,
+    leaf_ratio=tolerances.LEAF_RATIO,
     cycle=False,
     attach=tolerances.ATTACH_FRACTION,
-    leaf_ratio=tolerances.LEAF_RATIO,
 )
 LOW_RESOLUTION = Criteria(
     branch="both",

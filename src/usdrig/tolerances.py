@@ -71,9 +71,19 @@ SYMMETRY_TOLERANCE: float = 0.01
 SYMMETRY_AREA: float = 0.1
 SYMMETRY_MIN_AREA: float = 0.5
 
-# A leaf of the contact graph (one neighbour) with at most this fraction of
-# its neighbour's area collapses into it, across the mirror plane too (an eye
-# on a head). 0.05 lifted the Quaternius platformer's ARI from 0.0 to 0.27 and
-# Leela's from 0.50 to 0.54 and lost no cut on the other characters; 0.15 lost
-# George's recall (0.94 to 0.83). docs/rigging.md has the table.
+# A.1 between two parts on the mirror plane still applies when they are
+# nested: centres closer than this fraction of the sum of their
+# sphere-equivalent radii (a head's inner and outer shell). On the shared
+# characters the on-plane junction pairs below 0.25 were in one artist group
+# in 8 cases of 9, the pairs above 0.3 mostly cuts; 0.25 lifted Kenney mini's
+# ARI from 0.12 to 0.31 and lost no cut elsewhere (docs/rigging.md). Only
+# parts of similar area nest (the smaller at least half the larger).
+NESTED_FRACTION: float = 0.25
+
+# A mirrored part with one neighbour, on the mirror plane, and at most this
+# fraction of that neighbour's area (an ear or an eye on a head) collapses into
+# it despite the symmetry rule. 0.05 lifted Kenney mini's ARI from 0.31 to 0.87
+# and the Quaternius platformer's from 0.0 to 0.27, and lost no cut on the
+# characters; applying it to every leaf, not only mirrored ones on the plane,
+# merged Tank.glb's wheels (20 joints to 5; docs/rigging.md).
 LEAF_RATIO: float = 0.05
