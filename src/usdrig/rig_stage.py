@@ -249,6 +249,7 @@ def _attr(
 # the same on all of them and comes from a template (see _mesh_template).
 _POINTS, _COUNTS, _INDICES, _EXTENT = "points", "faceVertexCounts", "faceVertexIndices", "extent"
 _COLOR, _OPACITY = "primvars:displayColor", "primvars:displayOpacity"
+_NORMALS = "normals"
 _JOINT_INDICES, _JOINT_WEIGHTS = "primvars:skel:jointIndices", "primvars:skel:jointWeights"
 
 
@@ -272,6 +273,8 @@ def _mesh_template(layer: Sdf.Layer, path: str, skel_path: str, rigid: bool) -> 
     _attr(spec, _EXTENT, tn.Float3Array)
     _attr(spec, "orientation", tn.Token, UsdGeom.Tokens.rightHanded, uniform=True)
     _attr(spec, "subdivisionScheme", tn.Token, UsdGeom.Tokens.none, uniform=True)
+    # A polygonal Mesh (scheme "none") needs its shading normals authored.
+    _attr(spec, _NORMALS, tn.Normal3fArray, interpolation=UsdGeom.Tokens.vertex)
     _attr(spec, _COLOR, tn.Color3fArray, interpolation=UsdGeom.Tokens.constant)
     _attr(spec, _JOINT_INDICES, tn.IntArray, interpolation=interp, element_size=1)
     weights = Vt.FloatArray([1.0]) if rigid else None
@@ -279,6 +282,38 @@ def _mesh_template(layer: Sdf.Layer, path: str, skel_path: str, rigid: bool) -> 
     rel = Sdf.RelationshipSpec(spec, "skel:skeleton", False)
     rel.targetPathList.explicitItems = [Sdf.Path(skel_path)]
     return spec.path
+
+
+def _vertex_normals(vert_pos: np.ndarray, arr: _Meshes, tri_prim: np.ndarray) -> np.ndarray:
+    """Area-weighted unit normals of the mesh points, all prims at once.
+
+    Parameters
+    ----------
+    vert_pos : (V, 3) float64
+        Mesh points, prims concatenated (``arr.vert_point`` order).
+    arr : _Meshes
+        The per-prim mesh arrays of those points.
+    tri_prim : (T,) int64
+        Prim of each scene triangle.
+
+    Returns
+    -------
+    (V, 3) float32
+        Sum of the (area-weighted) normals of the triangles using each point,
+        normalised. Points split in the input (a hard edge, a seam) keep apart,
+        so flat faces stay flat. A point used only by zero-area triangles gets
+        +Y: the validator wants unit normals, and there is no face to shade.
+    """
+    corners = arr.indices.astype(np.int64) + arr.vert_start[tri_prim[arr.tri_order]][:, None]
+    p = vert_pos[corners]  # (T, 3, 3)
+    face = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])  # (T, 3), length = 2 x area
+    flat = corners.ravel()
+    n = np.stack(
+        [np.bincount(flat, np.repeat(face[:, k], 3), vert_pos.shape[0]) for k in range(3)], axis=1
+    )
+    length = np.linalg.norm(n, axis=1, keepdims=True)
+    unit = np.divide(n, length, out=np.tile([0.0, 1.0, 0.0], (len(n), 1)), where=length > 0)
+    return unit.astype(np.float32)
 
 
 def _author_meshes(layer: Sdf.Layer, geom_path: str, skel_path: str, rig: Rig) -> None:
@@ -292,6 +327,7 @@ def _author_meshes(layer: Sdf.Layer, geom_path: str, skel_path: str, rig: Rig) -
     vert_pos = scene.points.astype(np.float32)[arr.vert_point]  # (V, 3) prims concatenated
     vert_joint = arr.vert_joint.astype(np.int32)
     ones = np.ones(vert_pos.shape[0], np.float32)
+    vert_nrm = _vertex_normals(scene.points[arr.vert_point], arr, scene.tri_prim)
     # Extents of all prims at once; a prim without points gets no Mesh.
     has = arr.vert_start[1:] > arr.vert_start[:-1]
     lo = np.zeros((len(names), 3), np.float32)
@@ -326,6 +362,7 @@ def _author_meshes(layer: Sdf.Layer, geom_path: str, skel_path: str, rig: Rig) -
                 _INDICES: Vt.IntArray.FromNumpy(idx),
                 _EXTENT: Vt.Vec3fArray.FromNumpy(np.stack([lo[i], hi[i]])),
                 _COLOR: Vt.Vec3fArray.FromNumpy(rgb[i : i + 1]),
+                _NORMALS: Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(vert_nrm[v0:v1])),
             }
             if j >= 0:
                 values[_JOINT_INDICES] = Vt.IntArray([j])
