@@ -17,7 +17,9 @@ Without the validator installed these tests are skipped, except with
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import os
+import re
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import pytest
@@ -145,6 +147,14 @@ def test_usda_output_fails_only_the_ascii_rule(
     _assert_no_errors(_errors(rest), f"{name}.usda")
 
 
+_ABS_PATH = re.compile(r"/[^\s'\"@<>]+")
+
+
+def _resolved(issue: Issue) -> Issue:
+    msg = _ABS_PATH.sub(lambda m: os.path.realpath(m.group(0)), issue.message)
+    return replace(issue, message=msg)
+
+
 def test_rig_layer_adds_no_errors_to_its_input(
     engine: oav.ValidationEngine, outputs, shared_data: Path
 ) -> None:
@@ -159,7 +169,11 @@ def test_rig_layer_adds_no_errors_to_its_input(
     errors = _errors(_issues(engine, path))
     input_errors = _errors(_issues(engine, shared_data / TRACTOR))
     assert input_errors, "the tractor was expected to have findings of its own"
-    new = sorted(set(errors) - set(input_errors))
+    # The rig layer sublayers the input by a relative path, so its findings
+    # name the input's files by the path seen from the output (which may pass
+    # through a symlinked data folder); compare them with paths resolved.
+    known = {_resolved(e) for e in input_errors}
+    new = sorted(e for e in set(errors) if _resolved(e) not in known)
     assert new == [], f"errors the rig layer adds:\n{_show(new)}"
     # No finding is about the rig layer itself (the ASCII rule names each layer).
     assert not [e for e in errors if str(path) in e.message]
