@@ -34,3 +34,13 @@ def shared_data() -> Path:
             pytest.fail(msg + "; CI=true requires it")
         pytest.skip(msg)
     return d
+
+
+def load_benchmark(name: str):
+    """A module of ``benchmarks/`` (its synthetic model generators are shared with tests)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod

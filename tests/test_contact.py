@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
-
 import networkx as nx
 import numpy as np
 import pytest
@@ -12,25 +10,14 @@ from scipy.sparse.csgraph import minimum_spanning_tree
 from scipy.spatial.distance import cdist
 from scipy.spatial.transform import Rotation
 
-from conftest import ROOT
+from conftest import load_benchmark
 from usdrig import contact, tolerances
 from usdrig.components import split
 from usdrig.contact import CONTACT, PROXIMITY, ContactGraph, contact_graph, graph_report
 from usdrig.io import load_scene
 from usdrig.sampling import sample_components
 
-
-def _bench():
-    """The benchmark module, whose box-model generators the tests share."""
-    spec = importlib.util.spec_from_file_location(
-        "bench_contact", ROOT / "benchmarks" / "bench_contact.py"
-    )
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-bench = _bench()
+bench = load_benchmark("bench_contact")
 
 
 def boxes(lo, hi):

@@ -9,7 +9,6 @@ shell is refused with a reason.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from dataclasses import replace
 from pathlib import Path
@@ -18,7 +17,7 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from conftest import ROOT
+from conftest import load_benchmark
 from usdrig.clustering import Criteria
 from usdrig.components import split
 from usdrig.contact import contact_graph
@@ -29,18 +28,7 @@ from usdrig.rigging import RigOptions, RigResult, rig_model
 from usdrig.sampling import sample_components
 from usdrig.scene import Model
 
-
-def _bench():
-    """The contact benchmark, whose box-model generators the tests share."""
-    spec = importlib.util.spec_from_file_location(
-        "bench_contact", ROOT / "benchmarks" / "bench_contact.py"
-    )
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-bench = _bench()
+bench = load_benchmark("bench_contact")
 
 # Nothing collapses: every component is its own joint, whatever the defaults are.
 NO_COLLAPSE = replace(

@@ -2,30 +2,17 @@
 
 from __future__ import annotations
 
-import importlib.util
-
 import numpy as np
 import pytest
 
-from conftest import ROOT
+from conftest import load_benchmark
 from usdrig import tolerances
 from usdrig.components import split
 from usdrig.io import load_scene
 from usdrig.sampling import Samples, model_diagonal, radical_inverse2, sample_components
 from usdrig.scene import PrimInfo, Scene
 
-
-def _bench():
-    """The benchmark module, whose box-model generators the tests share."""
-    spec = importlib.util.spec_from_file_location(
-        "bench_contact", ROOT / "benchmarks" / "bench_contact.py"
-    )
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-bench = _bench()
+bench = load_benchmark("bench_contact")
 
 
 def boxes(lo, hi):

@@ -70,7 +70,7 @@ from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
 from usdrig import schema, usdskel
 from usdrig.errors import UsdInputError
 from usdrig.rig import Rig
-from usdrig.rig_stage import RigAnimation, rest_translations
+from usdrig.rig_stage import RigAnimation, author_rig_animation, rest_translations
 from usdrig.rigging import RigResult
 from usdrig.usdstage import (
     StageSettings,
@@ -415,21 +415,7 @@ def rig_layer(
         inverse = Gf.Matrix4d(*parent_world.ravel().tolist()).GetInverse()
         UsdGeom.Xformable(skel.GetPrim()).AddTransformOp().Set(inverse)
     if animation is not None:
-        anim_path = f"{skel_path}/Animation"
-        q = animation.rotations / np.linalg.norm(animation.rotations, axis=-1, keepdims=True)
-        usdskel.author_animation(
-            stage,
-            anim_path,
-            joints,
-            animation.translations,
-            q,
-            animation.scales,
-            np.arange(animation.n_frames, dtype=np.float64),
-            rest=(rest_t, usdskel.identity_quaternions(k), np.ones((k, 3))),
-        )
-        usdskel.bind_animation(skel, anim_path)
-        if animation.source_joints:
-            schema.author_source_joints(layer, str(skel_path), animation.source_joints)
+        author_rig_animation(stage, skel, str(skel_path), joints, animation, rest_t)
 
     # 5. Bindings on the input's meshes, as overs (Sdf only, one change block).
     worlds = np.array([np.array(xforms.GetLocalToWorldTransform(p)) for p in prims])

@@ -446,25 +446,45 @@ def rig_to_stage(
 
     # 3. Animation and the joints' sources.
     if animation is not None:
-        anim_path = f"{skel_path}/Animation"
-        q = animation.rotations / np.linalg.norm(animation.rotations, axis=-1, keepdims=True)
-        usdskel.author_animation(
-            stage,
-            anim_path,
-            joints,
-            animation.translations,
-            q,
-            animation.scales,
-            np.arange(f, dtype=np.float64),
-            rest=(rest_t, usdskel.identity_quaternions(k), np.ones((k, 3))),
-        )
-        usdskel.bind_animation(skel, anim_path)
-        if animation.source_joints:
-            schema.author_source_joints(stage.GetRootLayer(), skel_path, animation.source_joints)
+        author_rig_animation(stage, skel, skel_path, joints, animation, rest_t)
 
     # 4. Geometry: one Mesh per source prim, bound to the Skeleton.
     _author_meshes(stage.GetRootLayer(), f"{root}/Geometry", skel_path, rig)
     return stage
+
+
+def author_rig_animation(
+    stage: Usd.Stage,
+    skel: UsdSkel.Skeleton,
+    skel_path: str,
+    joints: list[str],
+    animation: RigAnimation,
+    rest_t: np.ndarray,
+) -> str:
+    """Author *animation* as ``<skel_path>/Animation``, bind it, record its source joints.
+
+    ``rest_t`` (K, 3) are the joints' rest translations, the animation's
+    default values when it has no frames. Returns the animation's path.
+    """
+    k = len(joints)
+    anim_path = f"{skel_path}/Animation"
+    q = animation.rotations / np.linalg.norm(animation.rotations, axis=-1, keepdims=True)
+    usdskel.author_animation(
+        stage,
+        anim_path,
+        joints,
+        animation.translations,
+        q,
+        animation.scales,
+        np.arange(animation.translations.shape[0], dtype=np.float64),
+        rest=(rest_t, usdskel.identity_quaternions(k), np.ones((k, 3))),
+    )
+    usdskel.bind_animation(skel, anim_path)
+    if animation.source_joints:
+        schema.author_source_joints(
+            stage.GetEditTarget().GetLayer(), str(skel_path), animation.source_joints
+        )
+    return anim_path
 
 
 def write_rig(
