@@ -125,9 +125,11 @@ def test_demo_command(tmp_path: Path) -> None:
 
     res = run("demo", "--inputs", str(tmp_path / "demo"))
     assert res.returncode == 0, res.stderr
-    for name in ("robot.glb", "walk.bvh", "walk.usda"):
+    for name in ("robot.glb", "walk.bvh", "walk.usda", "robot_rig.usda"):
         assert (tmp_path / "demo" / name).is_file()
     assert errors(validate_file(tmp_path / "demo" / "walk.usda")) == []
+    assert errors(validate_file(tmp_path / "demo" / "robot_rig.usda")) == []
+    assert "robot_rig.usda: " in res.stderr and "joints over 25 parts" in res.stderr
 
 
 # Bad files that are readable with a warning rather than refused.

@@ -27,7 +27,7 @@ commands:
   rig MODEL OUT.usda     build a skeleton over the model's parts, bind them rigidly
   motion IN.bvh OUT.usda convert a BVH clip to a UsdSkel Skeleton + SkelAnimation
   check STAGE...         validate USD stages (OpenUSD's validators and usdrig's UsdSkel rules)
-  demo --inputs DIR      write a procedural robot and walk, convert the walk
+  demo --inputs DIR      write a procedural robot and walk, convert the walk, rig the robot
 
 examples:
   usdrig inspect robot.glb --json
@@ -198,10 +198,10 @@ def _parser_check(sub: argparse._SubParsersAction) -> None:
 def _parser_demo(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "demo",
-        help="write a procedural robot and walk, and convert the walk",
+        help="write a procedural robot and walk, convert the walk, rig the robot",
         description="Write the embedded procedural inputs (a multi-part robot robot.glb and "
-        "a walk walk.bvh) into a folder, inspect the robot and convert the walk to walk.usda "
-        "with 'usdrig motion'.",
+        "a walk walk.bvh) into a folder, inspect the robot, convert the walk to walk.usda "
+        "with 'usdrig motion' and rig the robot to robot_rig.usda with 'usdrig rig'.",
         epilog="example:\n  usdrig demo --inputs demo",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -209,7 +209,8 @@ def _parser_demo(sub: argparse._SubParsersAction) -> None:
         "--inputs",
         default="usdrig-demo",
         metavar="DIR",
-        help="folder to write robot.glb, walk.bvh and walk.usda into (default usdrig-demo)",
+        help="folder to write robot.glb, walk.bvh, walk.usda and robot_rig.usda into "
+        "(default usdrig-demo)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress output")
 
@@ -362,6 +363,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
         con.warn(w)
     print(out)
     con.progress(f"wrote {out}: {len(res.joints)} joints, {res.frames} frames at {res.fps:g} fps")
+    from usdrig.api import rig
+
+    rigged = os.path.join(args.inputs, "robot_rig.usda")
+    result = rig(robot, output=rigged, progress=con.progress)
+    for w in result.warnings:
+        con.warn(w)
+    print(rigged)
+    con.progress(f"wrote {rigged}: {result.rig.n_joints} joints over {rep['components']} parts")
     return 0
 
 
