@@ -7,7 +7,7 @@ Three parts:
   its ``timings``) and of their sum (target under 0.5 s); writing the rig to
   ``.usdc``; the whole ``usdrig rig BrainStem.glb out.usdc`` process (wall
   time, target under 2.5 s), and for context the start-up of ``python``,
-  ``import usdrig.cli`` and ``import usdrig.pipeline`` (what ``rig`` imports).
+  ``import usdrig.cli`` and ``import usdrig.api`` (what ``rig`` imports).
 * StainedGlassLamp.gltf (853 parts): per-stage times and peak memory.
 * A synthetic scaling series: 100, 1,000 and 10,000 touching boxes (the combs
   of ``bench_contact.comb_model``), full ``rig_model`` and ``write_rig`` to
@@ -194,7 +194,7 @@ def bench_process(path: Path, runs: int) -> dict:
         "rig": rig,
         "python": _wall([py, "-c", "pass"], runs),
         "import_cli": _wall([py, "-c", "import usdrig.cli"], runs),
-        "import_pipeline": _wall([py, "-c", "import usdrig.pipeline"], runs),
+        "import_api": _wall([py, "-c", "import usdrig.api"], runs),
     }
 
 
@@ -221,7 +221,7 @@ def report(bs: dict, proc: dict, lamp: dict, scale: dict[int, dict], runs: int, 
         print(
             f"  process `{proc['command']}` {_s(proc['rig'])} (target < 2.5 s); start-up: "
             f"python {_ms(proc['python'])}, import usdrig.cli {_ms(proc['import_cli'])}, "
-            f"import usdrig.pipeline {_ms(proc['import_pipeline'])}"
+            f"import usdrig.api {_ms(proc['import_api'])}"
         )
         rows = [("StainedGlassLamp", lamp)] + [(f"comb {n}", r) for n, r in scale.items()]
         print("\nper model (fresh process each): seconds, MiB")
@@ -260,7 +260,7 @@ def report(bs: dict, proc: dict, lamp: dict, scale: dict[int, dict], runs: int, 
     print(f"| `{proc['command']}` | {_s(proc['rig'])} |")
     print(f"| `python -c pass` | {_s(proc['python'])} |")
     print(f'| `python -c "import usdrig.cli"` | {_s(proc["import_cli"])} |')
-    print(f'| `python -c "import usdrig.pipeline"` | {_s(proc["import_pipeline"])} |\n')
+    print(f'| `python -c "import usdrig.api"` | {_s(proc["import_api"])} |\n')
     print("| model | parts | samples | joints | sampling | contact graph | clustering | tree | "
           "rig_model | write .usdc | total | peak RSS | traced peak |")  # fmt: skip
     print("| --- |" + " ---: |" * 12)

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from usdrig.pipeline import rig_file
+from usdrig.api import Options, rig
 
 CHARACTERS = (
     "BrainStem.glb",
@@ -49,7 +49,7 @@ def models(data: Path) -> list[tuple[Path, Path, dict]]:
 
 def measure(model: Path, gt: Path, out_dir: Path, rigeval: Path, components: str) -> dict:
     out = out_dir / (model.stem + ".usdc")
-    res = rig_file(model, out, components=components)
+    res = rig(model, output=out, options=Options(components=components))
     proc = subprocess.run(
         [sys.executable, str(rigeval), str(out), "--gt", str(gt), "--json"],
         capture_output=True,

@@ -321,11 +321,11 @@ def test_single_shell_is_refused_in_one_line(shared_data: Path, tmp_path: Path, 
 def test_bad_output_path_fails_before_any_work(
     tmp_path: Path, monkeypatch, target: str, pattern: str
 ) -> None:
-    import usdrig.pipeline
+    import usdrig.api
 
     robot, _ = write_demo_inputs(tmp_path / "inputs")
     calls = []
-    monkeypatch.setattr(usdrig.pipeline, "load_scene", lambda *a, **k: calls.append(a))
+    monkeypatch.setattr(usdrig.api, "load_scene", lambda *a, **k: calls.append(a))
     work = tmp_path / "work"
     work.mkdir()
     code, _, err = run_cli("rig", robot, work / target)
