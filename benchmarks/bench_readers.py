@@ -12,23 +12,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
 import tempfile
-import time
 from pathlib import Path
+
+from bench_contact import median_seconds  # benchmarks/ is on sys.path when run as a script
 
 from usdrig.components import split
 from usdrig.io import load_scene
 from usdrig.motion_stage import write_motion
-
-
-def median_seconds(fn, runs: int) -> float:
-    times = []
-    for _ in range(runs):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def main() -> int:
