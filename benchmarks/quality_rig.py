@@ -47,18 +47,23 @@ def models(data: Path) -> list[tuple[Path, Path, dict]]:
     return out
 
 
-def measure(model: Path, gt: Path, out_dir: Path, rigeval: Path, components: str) -> dict:
-    out = out_dir / (model.stem + ".usdc")
-    res = rig(model, output=out, options=Options(components=components))
+def run_rigeval(rigeval: Path, stage: Path, gt: Path) -> dict:
+    """rigeval's JSON report on *stage* against *gt*, from a separate process."""
     proc = subprocess.run(
-        [sys.executable, str(rigeval), str(out), "--gt", str(gt), "--json"],
+        [sys.executable, str(rigeval), str(stage), "--gt", str(gt), "--json"],
         capture_output=True,
         text=True,
         check=False,
     )
     if proc.returncode not in (0, 1) or not proc.stdout.strip():
-        raise RuntimeError(f"rigeval failed on {out}: {proc.stderr.strip()[-2000:]}")
-    rep = json.loads(proc.stdout)
+        raise RuntimeError(f"rigeval failed on {stage}: {proc.stderr.strip()[-2000:]}")
+    return json.loads(proc.stdout)
+
+
+def measure(model: Path, gt: Path, out_dir: Path, rigeval: Path, components: str) -> dict:
+    out = out_dir / (model.stem + ".usdc")
+    res = rig(model, output=out, options=Options(components=components))
+    rep = run_rigeval(rigeval, out, gt)
     counts, g = rep.get("counts", {}), rep.get("gt", {})
     # rigeval averages over every artist joint, IK pole targets and finger
     # joints inside one rigid part included; a rigid rig is better judged by the

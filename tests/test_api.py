@@ -115,15 +115,16 @@ def test_progress_messages(robot: Path) -> None:
 # -- refusals --------------------------------------------------------------------------
 
 
-def test_motion_is_refused_before_any_work(tmp_path: Path) -> None:
+def test_mapping_file_without_motion_is_refused(tmp_path: Path) -> None:
     out = tmp_path / "rig.usda"
-    with pytest.raises(UsdrigError) as err:
-        api.rig(tmp_path / "missing.glb", tmp_path / "walk.bvh", output=out)
-    assert type(err.value) is UsdrigError  # not the model's file-not-found
-    msg = str(err.value)
-    assert msg.startswith(f"{tmp_path / 'walk.bvh'}: retargeting a motion onto the rig")
-    assert "no joint mapping yet" in msg and "write_motion" in msg
+    with pytest.raises(UsdrigError, match="a mapping file needs a motion"):
+        api.rig(tmp_path / "missing.glb", mapping=tmp_path / "map.json", output=out)
     assert not out.exists()
+
+
+def test_motion_with_as_layer_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(InputError, match="--as-layer writes the rig alone"):
+        api.rig(tmp_path / "m.usda", tmp_path / "walk.bvh", as_layer=True)
 
 
 def test_bad_output_is_refused_before_reading(tmp_path: Path) -> None:

@@ -67,11 +67,12 @@ def test_bad_input_is_one_line_exit_2(tmp_path: Path, args, pattern, capsys) -> 
     assert not (tmp_path / "out.usda").exists()
 
 
-def test_main_form_is_reserved(tmp_path: Path, capsys) -> None:
-    code = main(["in.glb", "walk.bvh", "out.usda"])
+def test_main_form_needs_three_arguments(capsys) -> None:
+    with pytest.raises(SystemExit) as exit_:
+        main(["in.glb", "walk.bvh"])
     err = capsys.readouterr().err
-    assert code == 1
-    assert "usdrig motion" in err
+    assert exit_.value.code == 2
+    assert "usage: usdrig IN MOTION OUT" in err and "required: OUT" in err
 
 
 def test_motion_command_writes_stage_and_reports(tmp_path: Path) -> None:
@@ -123,13 +124,22 @@ def test_inspect_json_on_demo_robot(tmp_path: Path) -> None:
 def test_demo_command(tmp_path: Path) -> None:
     from usdrig.validate import errors, validate_file
 
-    res = run("demo", "--inputs", str(tmp_path / "demo"))
+    out = tmp_path / "demo" / "robot_walk.usda"
+    res = run("demo", str(out))
     assert res.returncode == 0, res.stderr
-    for name in ("robot.glb", "walk.bvh", "walk.usda", "robot_rig.usda"):
+    for name in ("robot.glb", "walk.bvh", "walk.usda", "robot_rig.usda", "robot_walk.map.json"):
         assert (tmp_path / "demo" / name).is_file()
-    assert errors(validate_file(tmp_path / "demo" / "walk.usda")) == []
-    assert errors(validate_file(tmp_path / "demo" / "robot_rig.usda")) == []
-    assert "robot_rig.usda: " in res.stderr and "joints over 25 parts" in res.stderr
+    for name in ("walk.usda", "robot_rig.usda", "robot_walk.usda"):
+        assert errors(validate_file(tmp_path / "demo" / name)) == []
+    assert res.stdout.strip() == str(out)
+    assert "25 components, 23 joints" in res.stderr and "60 frames at 30 fps" in res.stderr
+
+
+def test_demo_command_default_folder(tmp_path: Path) -> None:
+    res = run("demo", "--inputs", str(tmp_path / "d"), "--quiet")
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "d" / "robot_walk.usda").is_file()
+    assert res.stderr == ""
 
 
 # Bad files that are readable with a warning rather than refused.

@@ -260,10 +260,10 @@ def test_output_is_byte_identical_across_runs(shared_data: Path, tmp_path: Path,
 def test_output_is_byte_identical_in_another_process(shared_data: Path, tmp_path: Path) -> None:
     """Two processes with different string hash seeds write the same bytes.
 
-    Output that depended on set or dict order of strings would differ here.
-    Across processes with different histories only the text format is
-    compared: a crate file's spec order follows SdfPath hashes, which depend on
-    the order paths were first made in the process (docs/rigging.md).
+    Output that depended on set or dict order of strings would differ here,
+    and so would a crate file written straight from the edited layer (its spec
+    order follows the layer's hash table, i.e. the process's history); usdrig
+    writes crate files from a layer re-read from text (usdstage.canonical_layer).
     """
     model = shared_data / "meshes" / "quaternius-mech" / "Leela.glb"
 
@@ -283,10 +283,11 @@ def test_output_is_byte_identical_in_another_process(shared_data: Path, tmp_path
     fresh(a, "1")
     fresh(b, "4242")
     assert a.read_bytes() == b.read_bytes()
-    text_in, text_out = tmp_path / "in_process.usda", tmp_path / "subprocess.usda"
-    assert run_cli("rig", model, text_in, "--quiet")[0] == 0
-    fresh(text_out, "7")
-    assert text_in.read_bytes() == text_out.read_bytes()
+    for ext in (".usda", ".usdc"):
+        here, there = tmp_path / f"in_process{ext}", tmp_path / f"subprocess{ext}"
+        assert run_cli("rig", model, here, "--quiet")[0] == 0
+        fresh(there, "7")
+        assert here.read_bytes() == there.read_bytes()
 
 
 # -- refusals -----------------------------------------------------------------------------

@@ -30,12 +30,11 @@ Example, on the procedural demo robot:
 
 Motion
 ------
-Retargeting a clip onto the rig needs the joint mapping (rig joints to the
-clip's joints), which the retargeting release brings; it will fill
-``Result.mapping`` and bind the retargeted clip to the Skeleton. Until then a
-``motion`` argument is refused with a :class:`~usdrig.errors.UsdrigError`
-before any work, rather than silently writing a rig without the clip or a clip
-without the rig. Convert a clip alone with :func:`usdrig.motion_stage.write_motion`.
+Given a BVH clip, :func:`rig` also maps the rig's joints onto the clip's
+(:mod:`usdrig.mapping`), retargets the clip (:mod:`usdrig.retarget`) and binds
+it to the Skeleton as a SkelAnimation; ``Result.mapping`` is the mapping.
+``mapping=`` reads a mapping file (written with ``mapping_output=``) that
+reproduces or overrides the automatic one.
 """
 
 from __future__ import annotations
@@ -51,14 +50,17 @@ from types import MappingProxyType
 from pxr import Usd
 
 from usdrig import hooks as _hooks
+from usdrig.animate import Animated, animate
 from usdrig.components import MODES, split
 from usdrig.errors import InputError, OutputError, UsdrigError
-from usdrig.io import load_scene
+from usdrig.io import load_motion, load_scene
 from usdrig.io.usd import USD_EXTENSIONS, read_usd
+from usdrig.mapping import JointMapping, mapping_to_json
+from usdrig.retarget import ROOT_MOTION_MODES
 from usdrig.rig import Rig
 from usdrig.rig_stage import rig_to_stage
 from usdrig.rigging import RigOptions, RigResult, rig_model
-from usdrig.usdstage import check_output_path, save_stage
+from usdrig.usdstage import check_output_path, save_stage, write_text_atomic
 from usdrig.validate import Finding, validate_file, validate_stage
 
 __all__ = ["Options", "Result", "rig"]
@@ -71,6 +73,8 @@ class Options:
     components: str = "islands"  # "islands" or "prims" (see usdrig.components)
     epsilon: float | None = None  # contact distance, fraction of the diagonal; None: default
     root_name: str = ""  # SkelRoot name of a standalone rig; "" derives it from the file
+    motion_up_axis: str = "auto"  # the clip's up axis: "auto" (detected), "Y" or "Z"
+    root_motion: str = "full"  # "full", "in-place" or "none" (usdrig.retarget)
     rig: RigOptions = field(default_factory=RigOptions)  # everything else of the method
 
     def __post_init__(self) -> None:
@@ -78,6 +82,10 @@ class Options:
             raise ValueError(f"components must be one of {MODES}, got {self.components!r}")
         if self.epsilon is not None and not (self.epsilon > 0):
             raise ValueError(f"epsilon must be positive, got {self.epsilon!r}")
+        if self.root_motion not in ROOT_MOTION_MODES:
+            raise ValueError(
+                f"root_motion must be one of {ROOT_MOTION_MODES}, got {self.root_motion!r}"
+            )
 
     def rig_options(self) -> RigOptions:
         """The :class:`~usdrig.rigging.RigOptions` to rig with (``epsilon`` applied)."""
@@ -90,13 +98,14 @@ class Result:
 
     stage: Usd.Stage  # the stage written to ``output``, or to be written
     rig: Rig
-    # The joint mapping onto the motion's skeleton: None until the retargeting
-    # release, which fills it when a motion is given.
-    mapping: object | None
+    # The joint mapping onto the motion's skeleton; None when no motion was given.
+    mapping: JointMapping | None
     warnings: tuple[str, ...]  # the reader's, the rig's, the layer's and the hooks'
     timings: Mapping[str, float]  # step -> seconds, in the order the steps ran
     output: Path | None  # the written file, None when nothing was written
     details: RigResult  # the rigging stages' products (samples, contact graph, clusters)
+    animated: Animated | None = None  # mapping, canonical frames and retargeted clip
+    mapping_output: Path | None = None  # the mapping file written, if asked
 
 
 def rig(
@@ -109,6 +118,8 @@ def rig(
     hooks: bool = True,
     validate: bool = True,
     progress: Callable[[str], None] | None = None,
+    mapping: str | os.PathLike[str] | None = None,
+    mapping_output: str | os.PathLike[str] | None = None,
 ) -> Result:
     """Rig *model* and build (and optionally write) its UsdSkel stage.
 
@@ -123,8 +134,8 @@ def rig(
     model : path-like or Usd.Stage
         A glTF/GLB or USD file, or an open stage (read as it is).
     motion : path-like, optional
-        A BVH clip to retarget onto the rig. Not in this version: giving one
-        raises (see the module docstring).
+        A BVH clip to map and retarget onto the rig; the stage then carries
+        the clip as a SkelAnimation (time codes are frames at the clip's rate).
     output : path-like, optional
         Write the stage here, atomically (``.usda``, ``.usdc`` or ``.usd``);
         checked before any work. None keeps it in memory.
@@ -141,6 +152,11 @@ def rig(
         (for ``as_layer``, errors the input has on its own do not count).
     progress : callable, optional
         Receives one short message per step.
+    mapping : path-like, optional
+        A mapping file (JSON, see :mod:`usdrig.mapping`) whose joints override
+        the automatic mapping. Needs ``motion``.
+    mapping_output : path-like, optional
+        Write the mapping used as JSON here (atomically). Needs ``motion``.
 
     Returns
     -------
@@ -149,24 +165,30 @@ def rig(
     Raises
     ------
     UsdrigError
-        A motion was given; a hook failed; the stage fails validation.
+        A hook failed; the stage fails validation.
     InputError
-        The model cannot be read or has fewer than two components; ``as_layer``
-        with a model that is not a USD file.
+        The model or clip cannot be read; the model has fewer than two
+        components; ``as_layer`` with a model that is not a USD file or with a
+        motion; a bad mapping file.
     OutputError
         A bad output path; writing failed.
     """
     opts = options or Options()
     say = progress or (lambda _msg: None)
-    if motion is not None:
+    if motion is None and (mapping is not None or mapping_output is not None):
         raise UsdrigError(
-            "retargeting a motion onto the rig is not in this version: there is no joint "
-            "mapping yet",
+            "a mapping file needs a motion to map onto",
+            file=mapping if mapping is not None else mapping_output,
+            hint="give the BVH clip too",
+        )
+    if motion is not None and as_layer:
+        raise InputError(
+            "--as-layer writes the rig alone; retargeting a clip onto it is not supported yet",
             file=motion,
-            hint="call rig(model) for the rig alone and usdrig.motion_stage.write_motion "
-            "for the clip alone",
+            hint="write the animated rig as a standalone stage",
         )
     target = check_output_path(output) if output is not None else None
+    map_target = _check_mapping_output(mapping_output) if mapping_output is not None else None
     timings: dict[str, float] = {}
 
     # 1. Read and split.
@@ -185,6 +207,12 @@ def rig(
     t0 = time.perf_counter()
     components = split(scene, opts.components)
     timings["components"] = time.perf_counter() - t0
+    clip = None
+    if motion is not None:
+        t0 = time.perf_counter()
+        clip = load_motion(motion)
+        timings["read_motion"] = time.perf_counter() - t0
+        say(f"read {os.fspath(motion)}: {clip.skeleton.n_joints} joints, {clip.n_frames} frames")
     say(
         f"read {model_text}: {scene.triangles.shape[0]} triangles, "
         f"{components.n_components} components ({opts.components})"
@@ -206,6 +234,22 @@ def rig(
         as_layer=as_layer,
     )
     warnings = [*scene.warnings, *rigged.warnings]
+    animated = None
+    if clip is not None:
+        warnings.extend(clip.warnings)
+        animated = animate(
+            details,
+            clip,
+            motion_up_axis=opts.motion_up_axis,
+            root_motion=opts.root_motion,
+            mapping_file=mapping,
+        )
+        timings.update(animated.timings)
+        warnings.extend(animated.warnings)
+        say(
+            f"mapped {animated.mapping.n_mapped} of {rigged.n_joints} joints onto "
+            f"{len(animated.motion_joints)} clip joints; retargeted {clip.n_frames} frames"
+        )
     if hooks:
         warnings.extend(_hooks.run(_hooks.POST_RIG, details, context, timings))
 
@@ -218,7 +262,12 @@ def rig(
         stage = built.stage
         warnings.extend(built.warnings)
     else:
-        stage = rig_to_stage(rigged, root_name=opts.root_name)
+        stage = rig_to_stage(
+            animated.rig if animated is not None else rigged,
+            root_name=opts.root_name,
+            animation=animated.retargeted.animation if animated is not None else None,
+            source_motion=motion,
+        )
     timings["stage"] = time.perf_counter() - t0
     if hooks:
         warnings.extend(_hooks.run(_hooks.PRE_WRITE, stage, context, timings))
@@ -235,15 +284,30 @@ def rig(
         save_stage(stage, target)
         timings["write"] = time.perf_counter() - t0
         say(f"wrote {target}")
+    if map_target is not None and animated is not None:
+        text = mapping_to_json(animated.mapping, model=model_text, motion=os.fspath(motion))
+        write_text_atomic(map_target, text)
+        say(f"wrote {map_target}")
     return Result(
         stage=stage,
-        rig=rigged,
-        mapping=None,
+        rig=animated.rig if animated is not None else rigged,
+        mapping=animated.mapping if animated is not None else None,
         warnings=tuple(warnings),
         timings=MappingProxyType(timings),
         output=target,
         details=details,
+        animated=animated,
+        mapping_output=map_target,
     )
+
+
+def _check_mapping_output(path: str | os.PathLike[str]) -> Path:
+    p = Path(path)
+    if p.suffix.lower() != ".json":
+        raise OutputError("a mapping file is JSON: give it a .json name", file=p)
+    if not p.parent.is_dir():
+        raise OutputError("folder does not exist", file=p, hint="create it first")
+    return p
 
 
 def _check_layer_input(fmt: str, path: str, model_text: str) -> None:

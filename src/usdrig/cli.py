@@ -22,19 +22,24 @@ from usdrig.errors import UsdrigError
 SUBCOMMANDS = ("inspect", "rig", "motion", "check", "demo")
 
 MAIN_EPILOG = """\
+the main job:
+  usdrig IN MOTION OUT   rig IN, map its skeleton onto MOTION's, retarget the clip, write OUT
+                         ('usdrig IN MOTION OUT --help' for its options)
+
 commands:
   inspect MODEL          what a glTF/GLB/USD model holds (components, bbox, units)
   rig MODEL OUT.usda     build a skeleton over the model's parts, bind them rigidly
   motion IN.bvh OUT.usda convert a BVH clip to a UsdSkel Skeleton + SkelAnimation
   check STAGE...         validate USD stages (OpenUSD's validators and usdrig's UsdSkel rules)
-  demo --inputs DIR      write a procedural robot and walk, convert the walk, rig the robot
+  demo OUT.usda          the main job on a procedural robot and walk (inputs beside OUT)
 
 examples:
+  usdrig demo demo/robot_walk.usda
+  usdrig robot.glb walk.bvh robot_walk.usda --mapping-out map.json
   usdrig inspect robot.glb --json
   usdrig rig robot.glb robot_rig.usda
   usdrig motion walk.bvh walk.usda --meters-per-unit 1
   usdrig check walk.usda robot_rig.usda --strict
-  usdrig demo --inputs demo
 
 Run 'usdrig COMMAND --help' for a command's options.
 """
@@ -87,6 +92,16 @@ def _add_components(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_epsilon(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--epsilon",
+        type=_positive_float,
+        default=None,
+        metavar="E",
+        help="contact distance as a fraction of the bounding-box diagonal (default 0.005)",
+    )
+
+
 def _parser_rig(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "rig",
@@ -102,13 +117,7 @@ def _parser_rig(sub: argparse._SubParsersAction) -> None:
     p.add_argument("model", help="a .gltf, .glb, .usd, .usda, .usdc or .usdz file")
     p.add_argument("out", help="output .usda, .usdc or .usd")
     _add_components(p)
-    p.add_argument(
-        "--epsilon",
-        type=_positive_float,
-        default=None,
-        metavar="E",
-        help="contact distance as a fraction of the bounding-box diagonal (default 0.005)",
-    )
+    _add_epsilon(p)
     p.add_argument(
         "--as-layer",
         action="store_true",
@@ -198,19 +207,28 @@ def _parser_check(sub: argparse._SubParsersAction) -> None:
 def _parser_demo(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "demo",
-        help="write a procedural robot and walk, convert the walk, rig the robot",
-        description="Write the embedded procedural inputs (a multi-part robot robot.glb and "
-        "a walk walk.bvh) into a folder, inspect the robot, convert the walk to walk.usda "
-        "with 'usdrig motion' and rig the robot to robot_rig.usda with 'usdrig rig'.",
-        epilog="example:\n  usdrig demo --inputs demo",
+        help="the main job on a procedural robot and walk",
+        description="Write the embedded procedural inputs (a 25-part robot robot.glb and a "
+        "walk walk.bvh), then run the main job on them: rig the robot, map and retarget the "
+        "walk, write OUT. Also writes the walk alone as UsdSkel (walk.usda), the rig in its "
+        "rest pose (robot_rig.usda) and the mapping (robot_walk.map.json) beside the inputs.",
+        epilog="examples:\n  usdrig demo demo/robot_walk.usda\n"
+        "  usdrig demo out.usdc --inputs /tmp/demo-inputs",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument(
+        "out",
+        nargs="?",
+        default=None,
+        metavar="OUT",
+        help="output .usda, .usdc or .usd (default DIR/robot_walk.usda)",
+    )
+    p.add_argument(
         "--inputs",
-        default="usdrig-demo",
+        default=None,
         metavar="DIR",
-        help="folder to write robot.glb, walk.bvh, walk.usda and robot_rig.usda into "
-        "(default usdrig-demo)",
+        help="folder for robot.glb, walk.bvh and the by-products (default: OUT's folder, "
+        "or usdrig-demo without OUT)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress output")
 
@@ -344,48 +362,135 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
+    from usdrig.api import rig
     from usdrig.demo import write_demo_inputs
     from usdrig.motion_stage import write_motion
-    from usdrig.report import inspect_model
+    from usdrig.usdstage import check_output_path
 
     con = Console(args.quiet)
-    os.makedirs(args.inputs, exist_ok=True)
-    robot, walk = write_demo_inputs(args.inputs)
-    con.progress(f"wrote {robot} and {walk}")
-    rep = inspect_model(robot)
-    con.progress(
-        f"{robot}: {rep['components']} components, {rep['triangles']} triangles, "
-        f"height {rep['bbox_size'][1]:.3g} m"
+    folder = args.inputs or (
+        os.path.dirname(args.out) or "." if args.out is not None else "usdrig-demo"
     )
-    out = os.path.join(args.inputs, "walk.usda")
-    res = write_motion(walk, out, progress=con.progress)
+    out = args.out or os.path.join(folder, "robot_walk.usda")
+    os.makedirs(folder, exist_ok=True)
+    check_output_path(out)  # a bad extension fails before any work
+    robot, walk = write_demo_inputs(folder)
+    con.progress(f"wrote {robot} and {walk}")
+    walk_usda = os.path.join(folder, "walk.usda")
+    res = write_motion(walk, walk_usda, progress=con.progress)
     for w in res.warnings:
         con.warn(w)
-    print(out)
-    con.progress(f"wrote {out}: {len(res.joints)} joints, {res.frames} frames at {res.fps:g} fps")
-    from usdrig.api import rig
-
-    rigged = os.path.join(args.inputs, "robot_rig.usda")
-    result = rig(robot, output=rigged, progress=con.progress)
-    for w in result.warnings:
+    rest = rig(robot, output=os.path.join(folder, "robot_rig.usda"))
+    for w in rest.warnings:
         con.warn(w)
-    print(rigged)
-    con.progress(f"wrote {rigged}: {result.rig.n_joints} joints over {rep['components']} parts")
+    con.progress(f"wrote {walk_usda} (the walk alone) and {rest.output} (the rig at rest)")
+    job = argparse.Namespace(
+        model=robot,
+        motion=walk,
+        out=out,
+        components="islands",
+        epsilon=None,
+        mapping=None,
+        mapping_out=os.path.join(folder, "robot_walk.map.json"),
+        root_motion="full",
+        motion_up_axis="auto",
+    )
+    code = run_main_job(job, con)
+    print(out)
+    return code
+
+
+def main_job_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="usdrig",
+        usage="usdrig IN MOTION OUT [options]",
+        description="The main job: rig IN (a multi-part glTF/GLB or USD model), map its "
+        "skeleton onto MOTION's (a BVH clip), retarget the clip and write OUT: the rigged "
+        "model with the retargeted SkelAnimation bound, time codes = frames at the clip's "
+        "rate. The Skeleton's usdrig:sourceJoints names the clip joint driving each joint.",
+        epilog="examples:\n  usdrig robot.glb walk.bvh robot_walk.usda\n"
+        "  usdrig BrainStem.glb walk.bvh out.usdc --mapping-out map.json\n"
+        "  usdrig BrainStem.glb walk.bvh out.usdc --mapping map.json   # edited mapping\n"
+        "  usdrig tank.glb zombie.bvh tank.usda --motion-up-axis Z --root-motion in-place",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("model", metavar="IN", help="a .gltf, .glb, .usd, .usda, .usdc or .usdz file")
+    p.add_argument("motion", metavar="MOTION", help="a .bvh clip")
+    p.add_argument("out", metavar="OUT", help="output .usda, .usdc or .usd")
+    _add_components(p)
+    _add_epsilon(p)
+    p.add_argument(
+        "--mapping",
+        metavar="MAP.json",
+        default=None,
+        help="a mapping file (from --mapping-out, maybe edited): its joints override the "
+        "automatic mapping",
+    )
+    p.add_argument(
+        "--mapping-out", metavar="MAP.json", default=None, help="write the mapping used as JSON"
+    )
+    p.add_argument(
+        "--root-motion",
+        choices=("full", "in-place", "none"),
+        default="full",
+        help="full: the model travels as the clip does (default); in-place: only the "
+        "vertical bob; none: the root stays put",
+    )
+    p.add_argument(
+        "--motion-up-axis",
+        choices=("auto", "Y", "Z"),
+        default="auto",
+        help="up axis of the clip (default auto: detected from the skeleton, Y if unsure)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.add_argument("--debug", action="store_true", help="show a traceback on unexpected errors")
+    return p
+
+
+def run_main_job(args: argparse.Namespace, con: Console) -> int:
+    """Rig, map, retarget and write; print the summary."""
+    from usdrig.api import Options, rig
+
+    res = rig(
+        args.model,
+        args.motion,
+        output=args.out,
+        options=Options(
+            components=args.components,
+            epsilon=args.epsilon,
+            motion_up_axis=args.motion_up_axis,
+            root_motion=args.root_motion,
+        ),
+        mapping=args.mapping,
+        mapping_output=args.mapping_out,
+        progress=con.progress,
+    )
+    for w in res.warnings:
+        con.warn(w)
+    an = res.animated
+    assert an is not None and res.mapping is not None
+    mf = an.motion_frame
+    con.progress(
+        f"clip: up {mf.up_axis} ({mf.up_source}), "
+        f"{'rest pose' if mf.reference_frame < 0 else f'frame {mf.reference_frame}'} as "
+        f"reference, scale {an.retargeted.scale:.4g} model units per clip unit"
+    )
+    info = res.rig.info
+    frames = an.retargeted.animation.n_frames
+    summary = (
+        f"wrote {args.out}: {info['components']} components, {res.rig.n_joints} joints, "
+        f"{res.mapping.n_mapped} mapped, {frames} frames at {an.retargeted.animation.fps:g} fps, "
+        f"{len(res.warnings)} warnings"
+    )
+    if con.quiet:
+        return 0
+    print(f"usdrig: {summary}", file=sys.stderr, flush=True)
     return 0
 
 
 def cmd_main_job(argv: Sequence[str]) -> int:
-    from usdrig.errors import InputError
-
-    if len(argv) != 3:
-        raise InputError(
-            f"expected IN MOTION OUT, got {len(argv)} argument(s)",
-            hint="see 'usdrig --help' for the commands",
-        )
-    raise UsdrigError(
-        "the main job (rig IN and retarget MOTION onto it) is not in this version yet",
-        hint="convert the clip alone with 'usdrig motion MOTION OUT'",
-    )
+    args = main_job_parser().parse_args(argv)
+    return run_main_job(args, Console(args.quiet))
 
 
 COMMANDS = {
@@ -403,7 +508,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         first = next((a for a in argv if not a.startswith("-")), None)
         if first is not None and first not in SUBCOMMANDS:
-            return cmd_main_job([a for a in argv if a != "--debug"])
+            return cmd_main_job(argv)
         parser = build_parser()
         args = parser.parse_args(argv)
         if args.command is None:

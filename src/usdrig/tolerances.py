@@ -87,3 +87,8 @@ NESTED_FRACTION: float = 0.25
 # characters; applying it to every leaf, not only mirrored ones on the plane,
 # merged Tank.glb's wheels (20 joints to 5; docs/rigging.md).
 LEAF_RATIO: float = 0.05
+
+# Joint mapping (usdrig.mapping): node-cost weights a1..a5 of position,
+# relative position along the branch, degree centrality, betweenness and area
+# share, from the paper (Bharaj et al. 2012, section 3.4: 10.0, 2.0, 0.2, 1.0, 0.5).
+MAPPING_WEIGHTS: tuple[float, float, float, float, float] = (10.0, 2.0, 0.2, 1.0, 0.5)

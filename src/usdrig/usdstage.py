@@ -114,7 +114,10 @@ def save_stage(stage: Usd.Stage, path: str | os.PathLike[str]) -> Path:
     try:
         # Only the generic .usd format takes a "format" argument (text or crate).
         args = {"format": "usdc"} if target.suffix.lower() == ".usd" else {}
-        ok = stage.GetRootLayer().Export(tmp, args=args)
+        layer = stage.GetRootLayer()
+        if target.suffix.lower() != ".usda":
+            layer = canonical_layer(layer)
+        ok = layer.Export(tmp, args=args)
         if not ok:
             raise OutputError("USD could not write the file", file=target)
         os.chmod(tmp, 0o644)
@@ -123,6 +126,36 @@ def save_stage(stage: Usd.Stage, path: str | os.PathLike[str]) -> Path:
         _remove_quietly(tmp)
         raise
     except Exception as exc:  # an Sdf/Tf error or an OS error mid-write
+        _remove_quietly(tmp)
+        raise OutputError(f"writing failed: {exc}", file=target) from exc
+    return target
+
+
+def canonical_layer(layer: Sdf.Layer) -> Sdf.Layer:
+    """A copy of *layer* rebuilt from its text, so that a crate file of it is reproducible.
+
+    The crate writer orders specs as they sit in the layer's hash table, whose
+    order follows the history of edits (and of the process). Parsing the text
+    form inserts the specs in text order, which is the same in every process:
+    measured on Leela's rig, crate bytes differed between PYTHONHASHSEED values
+    before this and agree after.
+    """
+    copy = Sdf.Layer.CreateAnonymous(".usda")
+    if not copy.ImportFromString(layer.ExportToString()):
+        raise OutputError("USD could not re-read its own text export", file=layer.identifier)
+    return copy
+
+
+def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
+    """Write *text* (UTF-8) to *path* through a temporary file in the same folder."""
+    target = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=target.suffix, dir=target.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write(text)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, target)
+    except OSError as exc:
         _remove_quietly(tmp)
         raise OutputError(f"writing failed: {exc}", file=target) from exc
     return target

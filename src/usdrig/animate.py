@@ -1,0 +1,195 @@
+"""Map a clip onto a rig and retarget it: the steps after rigging (method 5 and 6).
+
+:func:`animate` takes the rigging stages' products (:class:`~usdrig.rigging.RigResult`)
+and a clip, puts both in the canonical frame, maps the rig's joints onto the
+clip's (:mod:`usdrig.mapping`), optionally applies a mapping file, and
+retargets the clip (:mod:`usdrig.retarget`).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from usdrig.errors import InputError
+from usdrig.mapping import (
+    JointMapping,
+    apply_overrides,
+    map_skeletons,
+    read_mapping_file,
+    tree_centralities,
+)
+from usdrig.motion import Motion
+from usdrig.motion_align import MotionFrame, motion_frame
+from usdrig.retarget import (
+    RetargetResult,
+    RigFrame,
+    motion_map_tree,
+    motion_subtree,
+    retarget,
+    rig_frame,
+    rig_map_tree,
+)
+from usdrig.rig import Rig
+from usdrig.rigging import RigResult, joint_names
+
+
+@dataclass(frozen=True)
+class Animated:
+    """A clip mapped onto a rig and retargeted."""
+
+    rig: Rig  # the rig the clip drives (re-rooted for the clip, see reroot)
+    mapping: JointMapping
+    motion_frame: MotionFrame
+    rig_frame: RigFrame
+    retargeted: RetargetResult
+    motion_joints: np.ndarray  # (N,) the clip joints the mapping uses
+    warnings: tuple[str, ...] = ()
+    timings: dict = field(default_factory=dict)
+
+
+def mapping_root(rig: Rig, areas: np.ndarray) -> int:
+    """The joint the mapping roots the rig at: the joint tree's most central joint.
+
+    The rig's own root is the contact-graph node of highest betweenness (the
+    paper's choice), which on a toy with a big many-part head is the head; the
+    animation skeleton is rooted at its hips, the centre of its tree. Rooting
+    the joint tree at its own centre (highest betweenness in the tree, then
+    largest area, then lowest index) makes the two comparable branch by branch.
+    """
+    _deg, bet = tree_centralities(rig.joint_parents)
+    area = np.bincount(rig.component_joint, weights=areas, minlength=rig.n_joints)
+    order = np.lexsort((np.arange(rig.n_joints), -area, -np.round(bet, 12)))
+    return int(order[0])
+
+
+def reroot(rig: Rig, new_root: int, areas: np.ndarray, centroids: np.ndarray) -> Rig:
+    """The same rig with its tree rooted at joint *new_root*.
+
+    Joints are renumbered parents first (breadth first, children in old index
+    order) and renamed (:func:`usdrig.rigging.joint_names`). A joint's pivot is
+    where it meets its parent, so along the path from the old root to the new
+    one each joint takes the pivot of the joint that was its child (their
+    meeting point); the new root's pivot is its parts' area-weighted centroid.
+    """
+    k = rig.n_joints
+    if new_root == 0:
+        return rig
+    nbrs: list[list[int]] = [[] for _ in range(k)]
+    for j, p in enumerate(rig.joint_parents.tolist()):
+        if p >= 0:
+            nbrs[j].append(p)
+            nbrs[p].append(j)
+    order, parent_old = [new_root], {new_root: -1}
+    for j in order:
+        for n in sorted(nbrs[j]):
+            if n not in parent_old:
+                parent_old[n] = j
+                order.append(n)
+    new_index = np.empty(k, np.int64)
+    new_index[order] = np.arange(k)
+    parents = np.array(
+        [new_index[parent_old[j]] if parent_old[j] >= 0 else -1 for j in order], np.int64
+    )
+    pivots = rig.joint_positions.copy()
+    # Walk up from the new root to the old one: each joint on the path takes
+    # its old child's pivot (the meeting point of the two).
+    path = [new_root]
+    while rig.joint_parents[path[-1]] >= 0:
+        path.append(int(rig.joint_parents[path[-1]]))
+    for child, above in zip(path[:-1], path[1:], strict=True):
+        pivots[above] = rig.joint_positions[child]
+    sel = rig.component_joint == new_root
+    w = areas[sel]
+    pivots[new_root] = (centroids[sel] * w[:, None]).sum(axis=0) / max(float(w.sum()), 1e-300)
+    component_joint = new_index[rig.component_joint]
+    names = joint_names(rig.model, component_joint, parents, areas)
+    return Rig(
+        model=rig.model,
+        joint_names=tuple(names),
+        joint_parents=parents,
+        joint_positions=pivots[order],
+        component_joint=component_joint,
+        warnings=rig.warnings,
+        info={**rig.info, "mapping_root_joint": rig.joint_names[new_root]},
+    )
+
+
+def low_resolution_tree(rig: Rig, low_labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The low-resolution tree as a quotient of the joint tree.
+
+    Returns ``low_of_joint`` (K,) and ``low_parents`` (L,): low-resolution nodes
+    are numbered in order of their first joint (parents first), and a node's
+    parent is the node of its first joint's parent joint.
+    """
+    k = rig.n_joints
+    label_of_joint = np.full(k, -1, np.int64)
+    label_of_joint[rig.component_joint] = low_labels
+    low_of_joint = np.empty(k, np.int64)
+    number: dict[int, int] = {}
+    parents: list[int] = []
+    for j in range(k):
+        lab = int(label_of_joint[j])
+        if lab not in number:
+            number[lab] = len(number)
+            p = int(rig.joint_parents[j])
+            parents.append(int(low_of_joint[p]) if p >= 0 else -1)
+        low_of_joint[j] = number[lab]
+    return low_of_joint, np.array(parents, np.int64)
+
+
+def animate(
+    details: RigResult,
+    motion: Motion,
+    *,
+    motion_up_axis: str = "auto",
+    root_motion: str = "full",
+    mapping_file: str | os.PathLike[str] | None = None,
+) -> Animated:
+    """Map *motion* onto the rig of *details* and retarget it.
+
+    Raises
+    ------
+    InputError
+        The clip has no frames; a bad mapping file.
+    """
+    if motion.n_frames == 0:
+        raise InputError(
+            "the clip has no frames, nothing to retarget",
+            file=motion.file or None,
+            hint="use a clip with at least one frame",
+        )
+    t: dict[str, float] = {}
+    t0 = time.perf_counter()
+    areas, centroids = details.samples.area, details.samples.centroid
+    rig = reroot(details.rig, mapping_root(details.rig, areas), areas, centroids)
+    try:
+        frame = motion_frame(motion, motion_up_axis)
+    except ValueError as exc:
+        raise InputError(str(exc), file=motion.file or None, hint="use Y or Z") from exc
+    rf = rig_frame(rig, centroids, areas)
+    joints = motion_subtree(motion)
+    target = rig_map_tree(rig, rf)
+    source = motion_map_tree(motion, frame, joints)
+    low_of_joint, low_parents = low_resolution_tree(rig, details.low.labels)
+    comps = [np.flatnonzero(rig.component_joint == j) for j in range(rig.n_joints)]
+    mapping = map_skeletons(target, low_of_joint, low_parents, comps, source)
+    warnings: list[str] = []
+    if len(joints) < motion.skeleton.n_joints:
+        warnings.append(
+            f"{motion.file}: the clip has {len(motion.skeleton.roots)} root joints; "
+            f"only the largest tree ({len(joints)} of {motion.skeleton.n_joints} joints) "
+            "drives the rig"
+        )
+    if mapping_file is not None:
+        overrides = read_mapping_file(mapping_file, target.names, source.names)
+        mapping = apply_overrides(mapping, overrides)
+        warnings.extend(f"{os.fspath(mapping_file)}: {n}" for n in mapping.notes)
+    t["mapping"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    result = retarget(rig, rf, motion, frame, mapping, joints, root_motion=root_motion)
+    t["retarget"] = time.perf_counter() - t0
+    return Animated(rig, mapping, frame, rf, result, joints, tuple(warnings), t)

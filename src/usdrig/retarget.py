@@ -1,0 +1,418 @@
+"""Retargeting: the clip's motion onto the rig's joints, through the mapping (method 6).
+
+The paper left this step to Autodesk HumanIK; this is ours. Everything happens
+in one canonical frame (Y up, facing +Z, left on +X): the model's frame turned
+Y-up, and the clip's frame turned by :func:`usdrig.motion_align.motion_frame`.
+
+For a rig joint t driven by animation joint s:
+
+- its *bone vectors* v_k run from t's pivot to the pivots of its nearest mapped
+  descendants d_k whose animation joints descend from s; the matching
+  animation vectors u_k(f) run from s to those joints at frame f. A mapped leaf
+  uses the vector from its pivot to its geometry's centroid, matched with s's
+  own bone (to its children or end site).
+- rest alignment C_t: the rotation closest to identity that turns the v_k onto
+  the u_k of the clip's reference pose (a T-pose clip on an A-pose model turns
+  the model's arms up to the clip's first);
+- at frame f the joint takes the clip joint's world rotation change since the
+  reference, D_s(f) = R_s(f) R_s(ref)^T, then the smallest correction Corr(f)
+  that turns its bone vectors onto the clip's (needed where the mapping skips
+  animation joints, e.g. one rig arm joint for the clip's arm and forearm):
+  R_t(f) = Corr(f) D_s(f) C_t.
+
+Joints without a source keep their rest orientation relative to their parent.
+Every non-root joint stays at its rest offset from its parent (rigid parts do
+not stretch), so children stay attached where their parts meet the parent's.
+The root's translation is the displacement of its source joint, scaled by the
+ratio of hip heights (target over clip), with ``root_motion``:
+
+- ``full``: all of it;
+- ``in-place``: vertical only (the model bobs but does not travel);
+- ``none``: none.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from usdrig.mapping import JointMapping, MapTree, children_lists
+from usdrig.motion import Motion, rest_world_positions, world_matrices, world_positions
+from usdrig.motion_align import MotionFrame, reference_positions
+from usdrig.rig import Rig
+from usdrig.rig_stage import RigAnimation, rest_translations
+
+ROOT_MOTION_MODES = ("full", "in-place", "none")
+# Wahba's problem is regularised towards "no correction" with this weight per
+# bone vector, so that two nearly parallel vectors (a hip's two legs) do not
+# leave the twist about them to noise.
+_CORRECTION_PRIOR = 0.05
+
+
+def model_to_canonical(up_axis: str) -> np.ndarray:
+    """(3, 3) rotation from the model's frame to Y-up (a Z-up model's +Y becomes -Z)."""
+    if up_axis == "Z":
+        return np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+    return np.eye(3)
+
+
+@dataclass(frozen=True)
+class RigFrame:
+    """The rig in the canonical frame, and what the mapping and retargeting need of it."""
+
+    to_canonical: np.ndarray  # (3, 3) model -> canonical
+    pivots: np.ndarray  # (K, 3) canonical joint pivots
+    centroids: np.ndarray  # (K, 3) canonical area-weighted centroid of each joint's parts
+    area: np.ndarray  # (K,) surface area each joint moves
+    height: float  # model height (canonical Y extent of the geometry)
+    ground: float  # lowest canonical Y of the geometry
+    centre: np.ndarray  # (3,) horizontal bbox centre (y = 0)
+
+
+def rig_frame(rig: Rig, centroids: np.ndarray, areas: np.ndarray) -> RigFrame:
+    """The rig in canonical coordinates.
+
+    Parameters
+    ----------
+    centroids : (C, 3) component centroids, model space
+    areas : (C,) component surface areas
+    """
+    m = model_to_canonical(rig.model.scene.up_axis)
+    pts = rig.model.scene.points[np.unique(rig.model.scene.triangles)] @ m.T
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    k = rig.n_joints
+    area = np.bincount(rig.component_joint, weights=areas, minlength=k)
+    cen = np.zeros((k, 3))
+    for a in range(3):
+        cen[:, a] = np.bincount(rig.component_joint, weights=areas * centroids[:, a], minlength=k)
+    cen /= np.maximum(area, 1e-300)[:, None]
+    height = float(hi[1] - lo[1]) or float(np.linalg.norm(hi - lo)) or 1.0
+    return RigFrame(
+        to_canonical=m,
+        pivots=rig.joint_positions @ m.T,
+        centroids=cen @ m.T,
+        area=area,
+        height=height,
+        ground=float(lo[1]),
+        centre=np.array([(lo[0] + hi[0]) / 2, 0.0, (lo[2] + hi[2]) / 2]),
+    )
+
+
+def rig_map_tree(rig: Rig, frame: RigFrame) -> MapTree:
+    """The rig's joints as a :class:`MapTree` (unit height, ground at 0, centred)."""
+    origin = frame.centre + np.array([0.0, frame.ground, 0.0])
+    total = float(frame.area.sum()) or 1.0
+    return MapTree(
+        names=rig.joint_names,
+        parents=rig.joint_parents,
+        positions=(frame.pivots - origin) / frame.height,
+        share=frame.area / total,
+    )
+
+
+def motion_subtree(motion: Motion) -> np.ndarray:
+    """(N,) the joints of the clip's largest tree, parents first (a forest keeps one tree)."""
+    sk = motion.skeleton
+    roots = sk.roots
+    if len(roots) == 1:
+        return np.arange(sk.n_joints)
+    top = np.arange(sk.n_joints)
+    for j, p in enumerate(sk.parents.tolist()):
+        if p >= 0:
+            top[j] = top[p]
+    sizes = [(int((top == r).sum()), -int(r)) for r in roots]
+    best = int(roots[max(range(len(roots)), key=lambda i: sizes[i])])
+    return np.flatnonzero(top == best)
+
+
+def motion_map_tree(motion: Motion, frame: MotionFrame, joints: np.ndarray) -> MapTree:
+    """The clip's skeleton (the joints *joints*) as a :class:`MapTree`."""
+    sk = motion.skeleton
+    pos = reference_positions(motion, frame)[joints]
+    index = -np.ones(sk.n_joints, np.int64)
+    index[joints] = np.arange(len(joints))
+    parents = np.array([index[p] if p >= 0 else -1 for p in sk.parents[joints]], np.int64)
+    # Bone length share: each joint's bones to its children and end sites.
+    all_pos = reference_positions(motion, frame)
+    length = np.zeros(sk.n_joints)
+    for j, p in enumerate(sk.parents.tolist()):
+        if p >= 0:
+            length[p] += float(np.linalg.norm(all_pos[j] - all_pos[p]))
+    if sk.end_site_parents.size:
+        ends = _reference_end_sites(motion, frame)
+        for e, p in enumerate(sk.end_site_parents.tolist()):
+            length[p] += float(np.linalg.norm(ends[e] - all_pos[p]))
+    share = length[joints]
+    share = share / share.sum() if share.sum() > 0 else np.full(len(joints), 1.0 / len(joints))
+    lo, hi = pos.min(axis=0), pos.max(axis=0)
+    ground = min(float(lo[1]), frame.ground)
+    origin = np.array([(lo[0] + hi[0]) / 2, ground, (lo[2] + hi[2]) / 2])
+    height = frame.height if frame.height > 0 else (float(hi[1] - lo[1]) or 1.0)
+    return MapTree(
+        names=tuple(sk.names[j] for j in joints.tolist()),
+        parents=parents,
+        positions=(pos - origin) / height,
+        share=share,
+    )
+
+
+def _reference_end_sites(motion: Motion, frame: MotionFrame) -> np.ndarray:
+    """(E, 3) end sites of the reference pose, canonical frame."""
+    j = motion.skeleton.n_joints
+    if frame.reference_frame < 0 or motion.n_frames == 0:
+        ends = rest_world_positions(motion.skeleton, end_sites=True)[j:]
+    else:
+        ends = world_positions(motion, end_sites=True)[frame.reference_frame, j:]
+    return ends @ frame.rotation.T
+
+
+def _min_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(F, 3, 3) smallest rotations turning unit vectors a (F, 3) onto b (F, 3)."""
+    v = np.cross(a, b)
+    c = np.einsum("fi,fi->f", a, b)
+    s = np.linalg.norm(v, axis=1)
+    out = np.tile(np.eye(3), (a.shape[0], 1, 1))
+    ok = s > 1e-9
+    if ok.any():
+        axis = v[ok] / s[ok, None]
+        ang = np.arctan2(s[ok], c[ok])
+        out[ok] = Rotation.from_rotvec(axis * ang[:, None]).as_matrix()
+    opposite = (~ok) & (c < 0)
+    if opposite.any():
+        # 180 degrees about any axis perpendicular to a.
+        for f in np.flatnonzero(opposite).tolist():
+            perp = np.cross(a[f], [1.0, 0.0, 0.0])
+            if np.linalg.norm(perp) < 1e-6:
+                perp = np.cross(a[f], [0.0, 1.0, 0.0])
+            out[f] = Rotation.from_rotvec(np.pi * perp / np.linalg.norm(perp)).as_matrix()
+    return out
+
+
+def _align(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """(F, 3, 3) rotations turning vector sets src (F, n, 3) onto dst (F, n, 3), closest to I.
+
+    One vector: the smallest rotation. Several: Wahba's problem (SVD) with a
+    weak prior towards the identity.
+    """
+    a = src / np.maximum(np.linalg.norm(src, axis=2, keepdims=True), 1e-12)
+    b = dst / np.maximum(np.linalg.norm(dst, axis=2, keepdims=True), 1e-12)
+    n = a.shape[1]
+    if n == 1:
+        return _min_rotation(a[:, 0], b[:, 0])
+    m = np.einsum("fki,fkj->fij", b, a) + _CORRECTION_PRIOR * n * np.eye(3)
+    u, _s, vt = np.linalg.svd(m)
+    d = np.sign(np.linalg.det(u @ vt))
+    fix = np.ones((a.shape[0], 3))
+    fix[:, 2] = d
+    return (u * fix[:, None, :]) @ vt
+
+
+@dataclass(frozen=True)
+class RetargetResult:
+    animation: RigAnimation
+    world_rotations: np.ndarray  # (F, K, 3, 3) canonical
+    world_positions: np.ndarray  # (F, K, 3) canonical joint pivots
+    scale: float  # target units per clip unit (hip-height ratio)
+
+
+def retarget(
+    rig: Rig,
+    rig_frame_: RigFrame,
+    motion: Motion,
+    frame: MotionFrame,
+    mapping: JointMapping,
+    motion_joints: np.ndarray,
+    *,
+    root_motion: str = "full",
+) -> RetargetResult:
+    """Drive the rig's joints with the clip through *mapping*.
+
+    Parameters
+    ----------
+    rig_frame_ : RigFrame
+        The rig in canonical coordinates (:func:`rig_frame`).
+    frame : MotionFrame
+        The clip's canonical frame (:func:`usdrig.motion_align.motion_frame`).
+    mapping : JointMapping
+        Its ``source`` indexes ``motion_joints``.
+    motion_joints : (N,) int
+        The clip joints the mapping's motion joints are (:func:`motion_subtree`).
+
+    Returns
+    -------
+    RetargetResult
+        The rig's animation (local transforms, model frame) and, for checks,
+        the canonical world rotations and pivots.
+    """
+    if root_motion not in ROOT_MOTION_MODES:
+        raise ValueError(f"root_motion must be one of {ROOT_MOTION_MODES}, got {root_motion!r}")
+    f = motion.n_frames
+    k = rig.n_joints
+    a = frame.rotation
+    src = np.where(mapping.source >= 0, motion_joints[np.maximum(mapping.source, 0)], -1)
+    sk = motion.skeleton
+    wm = world_matrices(motion)  # (F, J, 4, 4), clip frame
+    rot = np.einsum("ik,fjkl->fjil", a, wm[:, :, :3, :3]) if f else np.zeros((0, sk.n_joints, 3, 3))
+    pos = wm[:, :, :3, 3] @ a.T  # (F, J, 3) canonical
+    ends = world_positions(motion, end_sites=True)[:, sk.n_joints :] @ a.T
+    ref_pos = reference_positions(motion, frame)
+    ref_ends = _reference_end_sites(motion, frame)
+    if frame.reference_frame < 0 or f == 0:
+        ref_rot = np.tile(a, (sk.n_joints, 1, 1))
+    else:
+        ref_rot = rot[frame.reference_frame]
+
+    is_desc = _descendant_matrix(sk.parents)
+    kids = children_lists(rig.joint_parents)
+    piv = rig_frame_.pivots
+    w_rot = np.zeros((f, k, 3, 3))
+    w_pos = np.zeros((f, k, 3))
+    # Scale: target hip height over the clip's; the target's hips are the rig joint
+    # driven by the clip's root, or the rig's root.
+    scale = _hip_scale(rig_frame_, ref_pos, frame.ground, frame.height, src, sk)
+    root_src = int(src[0]) if src[0] >= 0 else int(motion_joints[0])
+    for t in range(k):
+        p = int(rig.joint_parents[t])
+        s = int(src[t])
+        if s < 0:
+            w_rot[:, t] = w_rot[:, p] if p >= 0 else np.eye(3)
+        else:
+            v, u_ref, u_now = _bone_vectors(
+                t,
+                s,
+                kids,
+                src,
+                is_desc,
+                piv,
+                rig_frame_.centroids,
+                sk,
+                pos,
+                ends,
+                ref_pos,
+                ref_ends,
+            )
+            delta = rot[:, s] @ ref_rot[s].T
+            if v is None:
+                w_rot[:, t] = delta
+            else:
+                c = _align(v[None], u_ref[None])[0]
+                guess = delta @ c
+                moved = np.einsum("fij,kj->fki", guess, v)
+                w_rot[:, t] = _align(moved, u_now) @ guess
+        if p < 0:
+            disp = (pos[:, root_src] - ref_pos[root_src]) * scale
+            if root_motion == "in-place":
+                disp[:, [0, 2]] = 0.0
+            elif root_motion == "none":
+                disp[:] = 0.0
+            w_pos[:, t] = piv[t] + disp
+        else:
+            w_pos[:, t] = w_pos[:, p] + np.einsum("fij,j->fi", w_rot[:, p], piv[t] - piv[p])
+
+    anim = _to_local(rig, rig_frame_.to_canonical, w_rot, w_pos, motion.fps, mapping)
+    return RetargetResult(anim, w_rot, w_pos, scale)
+
+
+def _hip_scale(
+    rf: RigFrame, ref_pos: np.ndarray, ground: float, height: float, src: np.ndarray, sk
+) -> float:
+    """Target units per clip unit: the ratio of hip heights (heights if no hips).
+
+    The clip's hips are its root, or, when the root sits on the ground (Bandai's
+    ``joint_Root``), the first joint below it that stands clear of the ground.
+    The rig's hips are the joint the clip's hips drive, else the rig's root.
+    """
+    hip = int(np.flatnonzero(sk.parents < 0)[0])
+    while ref_pos[hip, 1] - ground < 0.1 * height:
+        below = np.flatnonzero(sk.parents == hip)
+        if below.size == 0:
+            break
+        hip = int(below[0])
+    clip_hip = float(ref_pos[hip, 1] - ground)
+    driven = np.flatnonzero(src == hip)
+    t = int(driven[0]) if driven.size else 0
+    rig_hip = float(rf.pivots[t, 1] - rf.ground)
+    if clip_hip > 0.05 * height and rig_hip > 0.05 * rf.height:
+        return rig_hip / clip_hip
+    return rf.height / height if height > 0 else 1.0
+
+
+def _descendant_matrix(parents: np.ndarray) -> np.ndarray:
+    """(J, J) bool: [a, d] is True when d is a proper descendant of a."""
+    n = parents.shape[0]
+    out = np.zeros((n, n), bool)
+    for j in range(n):
+        p = parents[j]
+        while p >= 0:
+            out[p, j] = True
+            p = parents[p]
+    return out
+
+
+def _bone_vectors(t, s, kids, src, is_desc, piv, centroids, sk, pos, ends, ref_pos, ref_ends):
+    """Rig vectors v (n, 3) with the clip's u at the reference (n, 3) and every frame (F, n, 3)."""
+    targets = []
+    stack = list(kids[t])
+    while stack:
+        d = stack.pop()
+        sd = int(src[d])
+        if sd >= 0 and sd != s:
+            if is_desc[s, sd]:
+                targets.append((d, sd))
+            continue  # a mapped joint ends the search along this path
+        stack.extend(kids[d])
+    if targets:
+        targets.sort()
+        v = np.array([piv[d] - piv[t] for d, _ in targets])
+        u_ref = np.array([ref_pos[sd] - ref_pos[s] for _, sd in targets])
+        u_now = np.stack([pos[:, sd] - pos[:, s] for _, sd in targets], axis=1)
+        keep = (np.linalg.norm(v, axis=1) > 1e-9) & (np.linalg.norm(u_ref, axis=1) > 1e-9)
+        if keep.any():
+            return v[keep], u_ref[keep], u_now[:, keep]
+    # A leaf (or nothing mapped below): its geometry's direction against the clip bone.
+    v = centroids[t] - piv[t]
+    child = np.flatnonzero(sk.parents == s)
+    end = np.flatnonzero(sk.end_site_parents == s)
+    if np.linalg.norm(v) < 1e-9 or (child.size == 0 and end.size == 0):
+        return None, None, None
+    u_ref = np.concatenate([ref_pos[child], ref_ends[end]]).mean(axis=0) - ref_pos[s]
+    u_now = np.concatenate([pos[:, child], ends[:, end]], axis=1).mean(axis=1) - pos[:, s]
+    if np.linalg.norm(u_ref) < 1e-9:
+        return None, None, None
+    return v[None], u_ref[None], u_now[:, None]
+
+
+def _to_local(
+    rig: Rig,
+    m: np.ndarray,
+    w_rot: np.ndarray,
+    w_pos: np.ndarray,
+    fps: float,
+    mapping: JointMapping,
+) -> RigAnimation:
+    """Canonical world transforms -> the rig's local (parent-space) transforms, model frame."""
+    f, k = w_pos.shape[:2]
+    # Back to the model frame: R_model = M^T R M, p_model = M^T p.
+    r_model = np.einsum("ji,fkjl,lm->fkim", m, w_rot, m)
+    p_model = w_pos @ m
+    local = r_model.copy()
+    par = rig.joint_parents
+    child = np.flatnonzero(par >= 0)
+    local[:, child] = np.einsum("fkji,fkjl->fkil", r_model[:, par[child]], r_model[:, child])
+    quat = Rotation.from_matrix(local.reshape(-1, 3, 3)).as_quat().reshape(f, k, 4)
+    # Same hemisphere frame to frame, so interpolation between samples is short.
+    if f > 1:
+        flips = np.einsum("fki,fki->fk", quat[1:], quat[:-1]) < 0
+        sign = np.cumprod(np.where(flips, -1.0, 1.0), axis=0)
+        quat[1:] *= sign[..., None]
+    trans = np.broadcast_to(rest_translations(rig), (f, k, 3)).copy()
+    trans[:, 0] = p_model[:, 0]
+    return RigAnimation(
+        translations=trans,
+        rotations=quat,
+        scales=np.ones((f, k, 3)),
+        fps=fps,
+        source_joints=mapping.source_names,
+    )

@@ -1,0 +1,113 @@
+"""Retargeting (usdrig.retarget, usdrig.animate) on the demo robot and the shared clips."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from usdrig import demo
+from usdrig.animate import animate, low_resolution_tree
+from usdrig.components import split
+from usdrig.io import load_motion, load_scene
+from usdrig.motion import world_positions
+from usdrig.rigging import rig_model
+
+
+@pytest.fixture(scope="module")
+def robot(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("robot")
+    glb, bvh = demo.write_demo_inputs(folder)
+    details = rig_model(split(load_scene(glb), "islands"))
+    return details, load_motion(bvh)
+
+
+def bone_vectors_agree(an, motion, details) -> tuple[float, int]:
+    """Largest angle (degrees) between a mapped rig joint's bone and the clip's.
+
+    Over rig joints with one child (one bone vector, which the retargeting
+    matches exactly; with several it fits them all at once, as well as the two
+    skeletons' proportions allow).
+    """
+    rig = an.rig
+    n_kids = np.bincount(rig.joint_parents[1:], minlength=rig.n_joints)
+    src = an.motion_joints[np.maximum(an.mapping.source, 0)]
+    pos = world_positions(motion) @ an.motion_frame.rotation.T
+    w_pos = an.retargeted.world_positions
+    worst, checked = 0.0, 0
+    for c in range(1, rig.n_joints):
+        p = int(rig.joint_parents[c])
+        if an.mapping.source[c] < 0 or an.mapping.source[p] < 0 or src[c] == src[p]:
+            continue
+        if n_kids[p] != 1:
+            continue
+        sk = motion.skeleton
+        a = int(src[c])
+        while a >= 0 and a != src[p]:
+            a = int(sk.parents[a])
+        if a != src[p]:
+            continue  # the child's clip joint does not descend from the parent's
+        ours = w_pos[:, c] - w_pos[:, p]
+        theirs = pos[:, src[c]] - pos[:, src[p]]
+        cos = np.einsum("fi,fi->f", ours, theirs) / (
+            np.linalg.norm(ours, axis=1) * np.linalg.norm(theirs, axis=1)
+        )
+        worst = max(worst, float(np.degrees(np.arccos(np.clip(cos, -1, 1))).max()))
+        checked += 1
+    return worst, checked
+
+
+def test_demo_walk_bones_follow_the_clip(robot) -> None:
+    details, motion = robot
+    an = animate(details, motion)
+    assert an.mapping.n_mapped >= an.rig.n_joints // 2
+    # A mapped joint's bone to a mapped child points where the clip's bone does.
+    worst, checked = bone_vectors_agree(an, motion, details)
+    assert checked >= 8 and worst < 1.0
+    anim = an.retargeted.animation
+    assert anim.n_frames == motion.n_frames and anim.fps == pytest.approx(motion.fps)
+    np.testing.assert_allclose(np.linalg.norm(anim.rotations, axis=-1), 1.0, atol=1e-9)
+    # Consecutive quaternions on one hemisphere (short interpolation).
+    assert (np.einsum("fki,fki->fk", anim.rotations[1:], anim.rotations[:-1]) > 0).all()
+
+
+def test_children_stay_at_their_rest_offset(robot) -> None:
+    details, motion = robot
+    an = animate(details, motion)
+    rig = an.rig
+    r, p = an.retargeted.world_rotations, an.retargeted.world_positions
+    piv = an.rig_frame.pivots
+    for c in range(1, rig.n_joints):
+        q = int(rig.joint_parents[c])
+        expect = p[:, q] + np.einsum("fij,j->fi", r[:, q], piv[c] - piv[q])
+        np.testing.assert_allclose(p[:, c], expect, atol=1e-9)
+
+
+@pytest.mark.parametrize("mode", ["full", "in-place", "none"])
+def test_root_motion_modes(robot, mode: str) -> None:
+    details, motion = robot
+    an = animate(details, motion, root_motion=mode)
+    root = an.retargeted.world_positions[:, 0]
+    travel = root - root[0]
+    if mode == "none":
+        np.testing.assert_allclose(travel, 0.0, atol=1e-12)
+    elif mode == "in-place":
+        np.testing.assert_allclose(travel[:, [0, 2]], 0.0, atol=1e-12)
+    else:
+        clip_root = world_positions(motion)[:, an.motion_joints[an.mapping.source[0]]]
+        clip_travel = (clip_root - clip_root[0]) @ an.motion_frame.rotation.T
+        np.testing.assert_allclose(travel, clip_travel * an.retargeted.scale, atol=1e-9)
+
+
+def test_low_resolution_tree_is_a_quotient(robot) -> None:
+    details, _ = robot
+    rig = details.rig
+    low_of, low_parents = low_resolution_tree(rig, details.low.labels)
+    assert low_parents[0] == -1 and (low_parents[1:] >= 0).all()
+    assert (low_parents < np.arange(len(low_parents))).all()
+    for node in range(1, len(low_parents)):
+        first = int(np.flatnonzero(low_of == node)[0])
+        assert low_parents[node] == low_of[rig.joint_parents[first]]
+    # Every joint's components are in one low-resolution cluster.
+    for j in range(rig.n_joints):
+        labels = details.low.labels[rig.component_joint == j]
+        assert len(set(labels.tolist())) == 1
