@@ -10,6 +10,7 @@ from usdrig.animate import animate, low_resolution_tree
 from usdrig.components import split
 from usdrig.io import load_motion, load_scene
 from usdrig.motion import world_positions
+from usdrig.motion_align import joint_side
 from usdrig.rigging import rig_model
 
 
@@ -24,9 +25,10 @@ def robot(tmp_path_factory):
 def bone_vectors_agree(an, motion, details) -> tuple[float, int]:
     """Largest angle (degrees) between a mapped rig joint's bone and the clip's.
 
-    Over rig joints with one child (one bone vector, which the retargeting
+    Over limb joints with one child (one bone vector, which the retargeting
     matches exactly; with several it fits them all at once, as well as the two
-    skeletons' proportions allow).
+    skeletons' proportions allow; trunk joints take the clip's rotation change
+    and keep the model's posture).
     """
     rig = an.rig
     n_kids = np.bincount(rig.joint_parents[1:], minlength=rig.n_joints)
@@ -38,8 +40,8 @@ def bone_vectors_agree(an, motion, details) -> tuple[float, int]:
         p = int(rig.joint_parents[c])
         if an.mapping.source[c] < 0 or an.mapping.source[p] < 0 or src[c] == src[p]:
             continue
-        if n_kids[p] != 1:
-            continue
+        if n_kids[p] != 1 or joint_side(motion.skeleton.names[src[p]]) is None:
+            continue  # several bones, or a trunk joint (rotation change only)
         sk = motion.skeleton
         a = int(src[c])
         while a >= 0 and a != src[p]:
@@ -62,7 +64,7 @@ def test_demo_walk_bones_follow_the_clip(robot) -> None:
     assert an.mapping.n_mapped >= an.rig.n_joints // 2
     # A mapped joint's bone to a mapped child points where the clip's bone does.
     worst, checked = bone_vectors_agree(an, motion, details)
-    assert checked >= 8 and worst < 1.0
+    assert checked >= 6 and worst < 1.0
     anim = an.retargeted.animation
     assert anim.n_frames == motion.n_frames and anim.fps == pytest.approx(motion.fps)
     np.testing.assert_allclose(np.linalg.norm(anim.rotations, axis=-1), 1.0, atol=1e-9)

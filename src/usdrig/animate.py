@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -47,6 +47,7 @@ class Animated:
     rig_frame: RigFrame
     retargeted: RetargetResult
     motion_joints: np.ndarray  # (N,) the clip joints the mapping uses
+    mapping_pose: int = -1  # the clip pose the mapping compared positions in (-1: rest)
     warnings: tuple[str, ...] = ()
     timings: dict = field(default_factory=dict)
 
@@ -173,10 +174,20 @@ def animate(
     rf = rig_frame(rig, centroids, areas)
     joints = motion_subtree(motion)
     target = rig_map_tree(rig, rf)
-    source = motion_map_tree(motion, frame, joints)
     low_of_joint, low_parents = low_resolution_tree(rig, details.low.labels)
     comps = [np.flatnonzero(rig.component_joint == j) for j in range(rig.n_joints)]
-    mapping = map_skeletons(target, low_of_joint, low_parents, comps, source)
+    # The mapping compares positions, so the clip's pose matters: its rest pose
+    # can splay the legs (CMU's) where a toy has its arms. Candidates: the
+    # reference pose, the first and the middle frame; the pose whose best
+    # branch costs sum lowest wins (ties: that order).
+    best = None
+    for pose in dict.fromkeys([frame.reference_frame, 0, motion.n_frames // 2]):
+        source = motion_map_tree(motion, replace(frame, reference_frame=pose), joints)
+        candidate = map_skeletons(target, low_of_joint, low_parents, comps, source)
+        total = sum(b.cost for b in candidate.branches)
+        if best is None or total < best[0] - 1e-9:
+            best = (total, pose, candidate, source)
+    _total, mapping_pose, mapping, source = best
     warnings: list[str] = []
     if len(joints) < motion.skeleton.n_joints:
         warnings.append(
@@ -192,4 +203,4 @@ def animate(
     t0 = time.perf_counter()
     result = retarget(rig, rf, motion, frame, mapping, joints, root_motion=root_motion)
     t["retarget"] = time.perf_counter() - t0
-    return Animated(rig, mapping, frame, rf, result, joints, tuple(warnings), t)
+    return Animated(rig, mapping, frame, rf, result, joints, mapping_pose, tuple(warnings), t)

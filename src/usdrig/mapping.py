@@ -15,11 +15,17 @@ their horizontal centre at the origin. Then, as in the paper:
        a = (10.0, 2.0, 0.2, 1.0, 0.5)                      (the paper)
 
    K_pos is the distance of the two nodes, K_perc the difference of their
-   relative positions along their branches (fraction of branch length), K_deg
+   relative positions along their branches (fraction of branch length, which
+   runs to the leaf's tip: the far end of a rig leaf's geometry, a clip leaf's
+   end site; a toy's one-part leg is a whole leg, not a hip), K_deg
    and K_bet the differences of their degree and betweenness centralities in
    their trees, K_area the difference of their shares of the whole: surface
    area for a rig joint, and for an animation joint (which has no surface) its
    share of the skeleton's bone length (our reading; the paper does not say).
+   Ours: Q also adds a1 times the distance between the two branches' tips
+   (where the limbs end), so that a toy's short leg, whose joint sits where a
+   human knee would, still goes to a leg and not to an arm; and a limb ending
+   on one side of the mirror plane does not go to a limb ending on the other.
 3. Each rig branch keeps the animation branch of lowest Q.
 4. Reduction: each rig branch belongs to the low-resolution branch it shares
    the most components with; within each low-resolution branch only the
@@ -59,11 +65,16 @@ class MapTree:
     parents: np.ndarray  # (N,) int64, -1 for the root; parents[i] < i
     positions: np.ndarray  # (N, 3) canonical frame, unit height, ground at 0
     share: np.ndarray  # (N,) area share (rig) or bone-length share (animation), sums to 1
+    # (N, 3) where each node's own extent ends (a rig leaf's geometry, a clip
+    # leaf's end site): a branch's length runs to its leaf's tip. None: at the node.
+    tips: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.names)
         if self.parents.shape != (n,) or self.positions.shape != (n, 3) or self.share.shape != (n,):
             raise ValueError("MapTree arrays disagree in length")
+        if self.tips is not None and self.tips.shape != (n, 3):
+            raise ValueError("MapTree tips must be (N, 3)")
         if n and (int((self.parents < 0).sum()) != 1 or self.parents[0] >= 0):
             raise ValueError("a MapTree has one root, first")
         if n and np.any(self.parents >= np.arange(n)):
@@ -168,7 +179,10 @@ def along(tree: MapTree, path: np.ndarray) -> np.ndarray:
     p = tree.positions[path]
     seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
     cum = np.concatenate([[0.0], np.cumsum(seg)])
-    return cum / cum[-1] if cum[-1] > 0 else np.linspace(0.0, 1.0, len(path))
+    total = cum[-1]
+    if tree.tips is not None:
+        total += float(np.linalg.norm(tree.tips[path[-1]] - p[-1]))
+    return cum / total if total > 0 else np.linspace(0.0, 1.0, len(path))
 
 
 # --- dynamic programming ------------------------------------------------------
@@ -248,6 +262,8 @@ def map_skeletons(
         + a4 * np.abs(r_bet[:, None] - m_bet[None, :])
         + a5 * np.abs(rig.share[:, None] - motion.share[None, :])
     )
+    r_side = _sides(rig)
+    m_side = _sides(motion)
     r_br = branches(rig.parents)
     m_br = branches(motion.parents)
     r_along = [along(rig, b) for b in r_br]
@@ -263,6 +279,14 @@ def map_skeletons(
             else:
                 q, pairs = match_branch(c.T)
                 pairs = [(int(rb[t]), int(mb[s])) for s, t in pairs]
+            if rig.tips is not None and motion.tips is not None:
+                # Ours: where the limbs end (a foot on the ground, a hand at the side).
+                q += a1 * float(np.linalg.norm(rig.tips[rb[-1]] - motion.tips[mb[-1]]))
+                # Ours: a limb that ends on one side never maps to one that ends on
+                # the other (in any pose a walking clip's feet may cross in depth,
+                # so distance alone can pair a right foot with a left one).
+                if r_side[rb[-1]] * m_side[mb[-1]] < 0:
+                    q += a1 * tolerances.MAPPING_SIDE_PENALTY
             if q < choice[0] - 1e-12:
                 choice = (q, j, pairs)
         best.append(choice)
@@ -317,6 +341,12 @@ def map_skeletons(
     )
     origin = tuple("auto" if s >= 0 else "" for s in source.tolist())
     return JointMapping(rig.names, motion.names, source, origin, records)
+
+
+def _sides(tree: MapTree) -> np.ndarray:
+    """(N,) -1, 0 or +1: the side of the mirror plane (x = 0) each node's tip is on."""
+    x = (tree.tips if tree.tips is not None else tree.positions)[:, 0]
+    return np.where(np.abs(x) > tolerances.MAPPING_SIDE_MARGIN, np.sign(x), 0.0)
 
 
 def _shared_joints(

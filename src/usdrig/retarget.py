@@ -20,7 +20,11 @@ For a rig joint t driven by animation joint s:
   animation joints, e.g. one rig arm joint for the clip's arm and forearm):
   R_t(f) = Corr(f) D_s(f) C_t.
 
-Joints without a source keep their rest orientation relative to their parent.
+Rest alignment and correction apply to limb joints (a side in the clip
+joint's name, or off its mirror plane); trunk joints (hips, spine, neck,
+head) take the clip joint's rotation change alone, R_t(f) = D_s(f), keeping
+the model's own upright posture. Joints without a source keep their rest
+orientation relative to their parent.
 Every non-root joint stays at its rest offset from its parent (rigid parts do
 not stretch), so children stay attached where their parts meet the parent's.
 The root's translation is the displacement of its source joint, scaled by the
@@ -40,7 +44,7 @@ from scipy.spatial.transform import Rotation
 
 from usdrig.mapping import JointMapping, MapTree, children_lists
 from usdrig.motion import Motion, rest_world_positions, world_matrices, world_positions
-from usdrig.motion_align import MotionFrame, reference_positions
+from usdrig.motion_align import MotionFrame, joint_side, reference_positions
 from usdrig.rig import Rig
 from usdrig.rig_stage import RigAnimation, rest_translations
 
@@ -104,11 +108,14 @@ def rig_map_tree(rig: Rig, frame: RigFrame) -> MapTree:
     """The rig's joints as a :class:`MapTree` (unit height, ground at 0, centred)."""
     origin = frame.centre + np.array([0.0, frame.ground, 0.0])
     total = float(frame.area.sum()) or 1.0
+    # A joint's parts reach about twice as far from its pivot as their centroid.
+    tips = frame.pivots + 2.0 * (frame.centroids - frame.pivots)
     return MapTree(
         names=rig.joint_names,
         parents=rig.joint_parents,
         positions=(frame.pivots - origin) / frame.height,
         share=frame.area / total,
+        tips=(tips - origin) / frame.height,
     )
 
 
@@ -131,31 +138,60 @@ def motion_map_tree(motion: Motion, frame: MotionFrame, joints: np.ndarray) -> M
     """The clip's skeleton (the joints *joints*) as a :class:`MapTree`."""
     sk = motion.skeleton
     pos = reference_positions(motion, frame)[joints]
+    ends = _reference_end_sites(motion, frame)
+    # A frame of the clip may face elsewhere than its reference pose: turn the
+    # pose about the up axis so that its own left side is on +X.
+    turn = _face_left_to_x(pos, tuple(sk.names[j] for j in joints.tolist()))
+    pos, ends = pos @ turn.T, ends @ turn.T
     index = -np.ones(sk.n_joints, np.int64)
     index[joints] = np.arange(len(joints))
     parents = np.array([index[p] if p >= 0 else -1 for p in sk.parents[joints]], np.int64)
     # Bone length share: each joint's bones to its children and end sites.
-    all_pos = reference_positions(motion, frame)
+    all_pos = reference_positions(motion, frame) @ turn.T
     length = np.zeros(sk.n_joints)
     for j, p in enumerate(sk.parents.tolist()):
         if p >= 0:
             length[p] += float(np.linalg.norm(all_pos[j] - all_pos[p]))
     if sk.end_site_parents.size:
-        ends = _reference_end_sites(motion, frame)
         for e, p in enumerate(sk.end_site_parents.tolist()):
             length[p] += float(np.linalg.norm(ends[e] - all_pos[p]))
     share = length[joints]
     share = share / share.sum() if share.sum() > 0 else np.full(len(joints), 1.0 / len(joints))
     lo, hi = pos.min(axis=0), pos.max(axis=0)
-    ground = min(float(lo[1]), frame.ground)
+    # The ground of this pose: its lowest joint or end site (a frame of a clip
+    # need not stand where the rest pose does).
+    ground = float(lo[1])
+    if sk.end_site_parents.size:
+        ground = min(ground, float(ends[np.isin(sk.end_site_parents, joints), 1].min()))
     origin = np.array([(lo[0] + hi[0]) / 2, ground, (lo[2] + hi[2]) / 2])
     height = frame.height if frame.height > 0 else (float(hi[1] - lo[1]) or 1.0)
+    tips = pos.copy()
+    for j, jj in enumerate(joints.tolist()):
+        mine = np.flatnonzero(sk.end_site_parents == jj)
+        if mine.size:
+            tips[j] = ends[mine].mean(axis=0)
     return MapTree(
         names=tuple(sk.names[j] for j in joints.tolist()),
         parents=parents,
         positions=(pos - origin) / height,
         share=share,
+        tips=(tips - origin) / height,
     )
+
+
+def _face_left_to_x(pos: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
+    """(3, 3) turn about +Y putting the mean of left-named joints on +X of the right-named."""
+    side = np.array([joint_side(n) or "" for n in names])
+    left, right = side == "L", side == "R"
+    if not (left.any() and right.any()):
+        return np.eye(3)
+    d = pos[left].mean(axis=0) - pos[right].mean(axis=0)
+    d[1] = 0.0
+    n = float(np.linalg.norm(d))
+    if n < 1e-12:
+        return np.eye(3)
+    c, s_ = d[0] / n, d[2] / n  # turn by -atan2(z, x) about +Y
+    return np.array([[c, 0.0, s_], [0.0, 1.0, 0.0], [-s_, 0.0, c]])
 
 
 def _reference_end_sites(motion: Motion, frame: MotionFrame) -> np.ndarray:
@@ -265,6 +301,7 @@ def retarget(
         ref_rot = rot[frame.reference_frame]
 
     is_desc = _descendant_matrix(sk.parents)
+    limb = _limb_joints(sk, ref_pos, frame.height)
     kids = children_lists(rig.joint_parents)
     piv = rig_frame_.pivots
     w_rot = np.zeros((f, k, 3, 3))
@@ -294,7 +331,7 @@ def retarget(
                 ref_ends,
             )
             delta = rot[:, s] @ ref_rot[s].T
-            if v is None:
+            if v is None or not limb[s]:
                 w_rot[:, t] = delta
             else:
                 c = _align(v[None], u_ref[None])[0]
@@ -337,6 +374,19 @@ def _hip_scale(
     if clip_hip > 0.05 * height and rig_hip > 0.05 * rf.height:
         return rig_hip / clip_hip
     return rf.height / height if height > 0 else 1.0
+
+
+def _limb_joints(sk, ref_pos: np.ndarray, height: float) -> np.ndarray:
+    """(J,) bool: the clip joints of limbs (a side in the name, or off the mirror plane).
+
+    Rest alignment and bone correction apply to limbs only: a T-pose clip on
+    an A-pose model is a difference of limbs, while two spines differ in
+    proportions (the clip's lower back may lean where the model's torso is
+    upright), and turning a torso part onto the clip's short spine segments
+    tears it from its hips (measured on the Kenney toys).
+    """
+    named = np.array([joint_side(n) is not None for n in sk.names], bool)
+    return named | (np.abs(ref_pos[:, 0]) > 0.05 * height)
 
 
 def _descendant_matrix(parents: np.ndarray) -> np.ndarray:
