@@ -172,7 +172,7 @@ def animate(
     except ValueError as exc:
         raise InputError(str(exc), file=motion.file or None, hint="use Y or Z") from exc
     rf = rig_frame(rig, centroids, areas)
-    joints = motion_subtree(motion)
+    joints = motion_subtree(motion, frame.hips)
     target = rig_map_tree(rig, rf)
     low_of_joint, low_parents = low_resolution_tree(rig, details.low.labels)
     comps = [np.flatnonzero(rig.component_joint == j) for j in range(rig.n_joints)]
@@ -189,10 +189,10 @@ def animate(
             best = (total, pose, candidate, source)
     _total, mapping_pose, mapping, source = best
     warnings: list[str] = []
-    if len(joints) < motion.skeleton.n_joints:
+    if len(motion.skeleton.roots) > 1:
         warnings.append(
             f"{motion.file}: the clip has {len(motion.skeleton.roots)} root joints; "
-            f"only the largest tree ({len(joints)} of {motion.skeleton.n_joints} joints) "
+            f"only the tree of its hips ({len(joints)} of {motion.skeleton.n_joints} joints) "
             "drives the rig"
         )
     if mapping_file is not None:

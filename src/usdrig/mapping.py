@@ -24,14 +24,15 @@ their horizontal centre at the origin. Then, as in the paper:
    share of the skeleton's bone length (our reading; the paper does not say).
    Ours: Q also adds a1 times the distance between the two branches' tips
    (where the limbs end), so that a toy's short leg, whose joint sits where a
-   human knee would, still goes to a leg and not to an arm; and a limb ending
-   on one side of the mirror plane does not go to a limb ending on the other.
+   human knee would, still goes to a leg and not to an arm; and a penalty when
+   the two tips are not on the same side of the mirror plane (left, right, on it).
 3. Each rig branch keeps the animation branch of lowest Q.
 4. Reduction: each rig branch belongs to the low-resolution branch it shares
    the most components with; within each low-resolution branch only the
-   mapping of lowest Q is kept, one mapping per limb.
+   mapping of lowest Q is kept, one mapping per limb. (Ours: Q per rig node,
+   since the paper's sum favours the shortest branch of a limb.)
 5. Conflicts near the root (a rig joint on several kept branches, assigned
-   different animation joints): the branch of lowest Q wins.
+   different animation joints): the branch of lowest Q (per node) wins.
 6. Rig joints left unmapped follow their parent. The paper hands their
    vertices to the nearest mapped ancestor; following the parent rigidly moves
    every vertex the same way and keeps the joints for an animator.
@@ -283,9 +284,11 @@ def map_skeletons(
                 # Ours: where the limbs end (a foot on the ground, a hand at the side).
                 q += a1 * float(np.linalg.norm(rig.tips[rb[-1]] - motion.tips[mb[-1]]))
                 # Ours: a limb that ends on one side never maps to one that ends on
-                # the other (in any pose a walking clip's feet may cross in depth,
-                # so distance alone can pair a right foot with a left one).
-                if r_side[rb[-1]] * m_side[mb[-1]] < 0:
+                # the other or on the mirror plane, and a branch ending on the plane
+                # (a head, a tail, a mech's cockpit) to one ending on a side (in any
+                # pose a walking clip's feet may cross in depth, so distance alone
+                # can pair a right foot with a left one).
+                if r_side[rb[-1]] != m_side[mb[-1]]:
                     q += a1 * tolerances.MAPPING_SIDE_PENALTY
             if q < choice[0] - 1e-12:
                 choice = (q, j, pairs)
@@ -314,14 +317,21 @@ def map_skeletons(
             limb_of.append(int(np.argmax(shared)))
         else:
             limb_of.append(len(low_br) + max(best[i][1], 0))
+
+    # Branches of one limb differ in length (a knee cap's branch stops where the
+    # leg's goes on to the foot), and Q sums over nodes: they are compared by
+    # Q per rig node, or the shortest branch would always win its limb.
+    def rank(i: int) -> tuple[float, int]:
+        return (best[i][0] / len(r_br[i]), i)
+
     kept = np.zeros(len(r_br), bool)
     for limb in sorted(set(limb_of)):
         members = [i for i in range(len(r_br)) if limb_of[i] == limb and best[i][1] >= 0]
         if members:
-            kept[min(members, key=lambda i: (best[i][0], i))] = True
+            kept[min(members, key=rank)] = True
 
-    # Winner takes all: assign in order of increasing Q, first assignment stays.
-    order = sorted(np.flatnonzero(kept).tolist(), key=lambda i: (best[i][0], i))
+    # Winner takes all: assign in order of increasing cost, first assignment stays.
+    order = sorted(np.flatnonzero(kept).tolist(), key=rank)
     source = np.full(rig.n, -1, np.int64)
     for i in order:
         for r, m in best[i][2]:

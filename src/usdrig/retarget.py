@@ -119,9 +119,22 @@ def rig_map_tree(rig: Rig, frame: RigFrame) -> MapTree:
     )
 
 
-def motion_subtree(motion: Motion) -> np.ndarray:
-    """(N,) the joints of the clip's largest tree, parents first (a forest keeps one tree)."""
+def motion_subtree(motion: Motion, hips: int | None = None) -> np.ndarray:
+    """(N,) the clip joints the mapping uses, parents first.
+
+    The subtree of the clip's hips (``MotionFrame.hips``): a helper root above
+    them that stays on the ground (Bandai's ``joint_Root``) has no body to
+    drive, and rooting the mapping there would pair the rig's hips with a
+    joint that never moves. Without hips: the largest tree of a forest.
+    """
     sk = motion.skeleton
+    if hips is not None and 0 <= hips < sk.n_joints:
+        inside = np.zeros(sk.n_joints, bool)
+        inside[hips] = True
+        for j, p in enumerate(sk.parents.tolist()):
+            if p >= 0 and inside[p]:
+                inside[j] = True
+        return np.flatnonzero(inside)
     roots = sk.roots
     if len(roots) == 1:
         return np.arange(sk.n_joints)

@@ -92,9 +92,10 @@ LEAF_RATIO: float = 0.05
 # relative position along the branch, degree centrality, betweenness and area
 # share, from the paper (Bharaj et al. 2012, section 3.4: 10.0, 2.0, 0.2, 1.0, 0.5).
 MAPPING_WEIGHTS: tuple[float, float, float, float, float] = (10.0, 2.0, 0.2, 1.0, 0.5)
-# Ours: a rig branch whose tip is on one side of the mirror plane (|x| above
-# MAPPING_SIDE_MARGIN of the height) pays MAPPING_SIDE_PENALTY times a1 (a whole
-# height of distance) for an animation branch ending on the other side. Without
-# it, BrainStem's right leg took the CMU walk's left leg in a mid-stride pose.
+# Ours: a rig branch pays MAPPING_SIDE_PENALTY times a1 (a whole height of
+# distance) for an animation branch whose tip is not on the same side of the
+# mirror plane (left, right, or on it: |x| within MAPPING_SIDE_MARGIN of the
+# height). Without it BrainStem's right leg took the CMU walk's left leg in a
+# mid-stride pose, and Leela's cockpit (no arms) took Bandai's right arm.
 MAPPING_SIDE_MARGIN: float = 0.02
 MAPPING_SIDE_PENALTY: float = 1.0
