@@ -14,6 +14,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from usdrig import tolerances
 from usdrig.errors import InputError
 from usdrig.mapping import (
     JointMapping,
@@ -178,10 +179,15 @@ def animate(
     comps = [np.flatnonzero(rig.component_joint == j) for j in range(rig.n_joints)]
     # The mapping compares positions, so the clip's pose matters: its rest pose
     # can splay the legs (CMU's) where a toy has its arms. Candidates: the
-    # reference pose, the first and the middle frame; the pose whose best
-    # branch costs sum lowest wins (ties: that order).
+    # reference pose and MAPPING_POSES frames evenly spread over the clip; the
+    # pose whose best branch costs sum lowest (the clip pose most like the
+    # model's) wins, ties to the earlier.
     best = None
-    for pose in dict.fromkeys([frame.reference_frame, 0, motion.n_frames // 2]):
+    f = motion.n_frames
+    poses = [frame.reference_frame] + [
+        (f - 1) * k // max(tolerances.MAPPING_POSES - 1, 1) for k in range(tolerances.MAPPING_POSES)
+    ]
+    for pose in dict.fromkeys(poses):
         source = motion_map_tree(motion, replace(frame, reference_frame=pose), joints)
         candidate = map_skeletons(target, low_of_joint, low_parents, comps, source)
         total = sum(b.cost for b in candidate.branches)

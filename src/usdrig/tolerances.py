@@ -99,3 +99,5 @@ MAPPING_WEIGHTS: tuple[float, float, float, float, float] = (10.0, 2.0, 0.2, 1.0
 # mid-stride pose, and Leela's cockpit (no arms) took Bandai's right arm.
 MAPPING_SIDE_MARGIN: float = 0.02
 MAPPING_SIDE_PENALTY: float = 1.0
+# Clip poses the mapping tries besides the reference pose (usdrig.animate).
+MAPPING_POSES: int = 5
