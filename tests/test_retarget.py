@@ -113,3 +113,25 @@ def test_low_resolution_tree_is_a_quotient(robot) -> None:
     for j in range(rig.n_joints):
         labels = details.low.labels[rig.component_joint == j]
         assert len(set(labels.tolist())) == 1
+
+
+def test_clip_units_do_not_matter(robot) -> None:
+    """The same walk in units 100 times smaller retargets to the same animation."""
+    from dataclasses import replace
+
+    from usdrig.motion import POSITION_CHANNELS
+
+    details, motion = robot
+    sk = motion.skeleton
+    small = replace(sk, offsets=sk.offsets / 100.0, end_site_offsets=sk.end_site_offsets / 100.0)
+    data = motion.data.copy()
+    for j, names in enumerate(motion.channels):
+        for k, name in enumerate(names):
+            if name in POSITION_CHANNELS:
+                data[:, motion.channel_start[j] + k] /= 100.0
+    scaled = replace(motion, skeleton=small, data=data)
+    a = animate(details, motion).retargeted
+    b = animate(details, scaled).retargeted
+    assert b.scale == pytest.approx(a.scale * 100.0)
+    np.testing.assert_allclose(b.world_rotations, a.world_rotations, atol=1e-9)
+    np.testing.assert_allclose(b.world_positions, a.world_positions, atol=1e-9)
