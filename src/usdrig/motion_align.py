@@ -521,7 +521,7 @@ def _sample_indices(n_frames: int) -> np.ndarray:
     return np.unique(np.linspace(0, n_frames - 1, MAX_SAMPLES).round().astype(np.int64))
 
 
-def _frames_positions(motion: Motion, frames: np.ndarray) -> np.ndarray:
+def frames_positions(motion: Motion, frames: np.ndarray) -> np.ndarray:
     """(S, J + E, 3) world positions (joints then end sites) of the given frames only."""
     sub = dataclasses.replace(motion, data=np.ascontiguousarray(motion.data[frames]))
     return world_positions(sub, end_sites=True)
@@ -626,7 +626,7 @@ def motion_frame(motion: Motion, up_axis: str = "auto") -> MotionFrame:
     feet, how = _feet(sk, hips)
     rest = rest_world_positions(sk, end_sites=True)  # (P, 3)
     frames = _sample_indices(motion.n_frames)
-    pos = _frames_positions(motion, frames) if len(frames) else rest[None]
+    pos = frames_positions(motion, frames) if len(frames) else rest[None]
 
     if given is not None:
         up_name, up_source = given, "given"
@@ -704,6 +704,6 @@ def reference_positions(motion: Motion, frame: MotionFrame) -> np.ndarray:
     if frame.reference_frame < 0:
         p = rest_world_positions(motion.skeleton)
     else:
-        one = _frames_positions(motion, np.array([frame.reference_frame]))
+        one = frames_positions(motion, np.array([frame.reference_frame]))
         p = one[0, : motion.skeleton.n_joints]
     return p @ frame.rotation.T
