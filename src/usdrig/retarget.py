@@ -348,6 +348,28 @@ def retarget(
                 ref_ends,
             )
             delta = rot[s] @ ref_rot[s].T
+            if limb[s]:
+                start = _span_start(s, int(src[p]) if p >= 0 else -1, sk.parents, limb)
+                if start != s:
+                    # One rig joint for a chain of clip limb joints (a toy's one-part
+                    # arm for the clip's shoulder to fingers): it turns with the
+                    # chain's first joint and points along the whole chain.
+                    delta = rot[start] @ ref_rot[start].T
+                    v, u_ref, u_now = _bone_vectors(
+                        t,
+                        start,
+                        kids,
+                        src,
+                        is_desc,
+                        piv,
+                        rig_frame_.centroids,
+                        sk,
+                        pos,
+                        ends,
+                        ref_pos,
+                        ref_ends,
+                        tip_of=s,
+                    )
             if v is None or not limb[s]:
                 w_rot[t] = delta
             else:
@@ -418,11 +440,26 @@ def _descendant_matrix(parents: np.ndarray) -> np.ndarray:
     return out
 
 
-def _bone_vectors(t, s, kids, src, is_desc, piv, centroids, sk, pos, ends, ref_pos, ref_ends):
+def _span_start(s: int, s_parent: int, parents: np.ndarray, limb: np.ndarray) -> int:
+    """The topmost limb joint on the clip's path from *s_parent* (exclusive) down to *s*."""
+    start, j = s, s
+    while j >= 0 and j != s_parent:
+        if limb[j]:
+            start = j
+        j = int(parents[j])
+    return start
+
+
+def _bone_vectors(
+    t, s, kids, src, is_desc, piv, centroids, sk, pos, ends, ref_pos, ref_ends, tip_of=None
+):
     """Rig vectors v (n, 3) with the clip's u at the reference (n, 3) and every frame (F, n, 3).
 
-    ``pos`` (J, F, 3) and ``ends`` (E, F, 3) are joint-major.
+    Vectors run from clip joint *s*; a rig leaf's runs to the tip of clip joint
+    *tip_of* (default *s*: its children or end sites). ``pos`` (J, F, 3) and
+    ``ends`` (E, F, 3) are joint-major.
     """
+    tip = s if tip_of is None else tip_of
     targets = []
     stack = list(kids[t])
     while stack:
@@ -443,8 +480,8 @@ def _bone_vectors(t, s, kids, src, is_desc, piv, centroids, sk, pos, ends, ref_p
             return v[keep], u_ref[keep], u_now[:, keep]
     # A leaf (or nothing mapped below): its geometry's direction against the clip bone.
     v = centroids[t] - piv[t]
-    child = np.flatnonzero(sk.parents == s)
-    end = np.flatnonzero(sk.end_site_parents == s)
+    child = np.flatnonzero(sk.parents == tip)
+    end = np.flatnonzero(sk.end_site_parents == tip)
     if np.linalg.norm(v) < 1e-9 or (child.size == 0 and end.size == 0):
         return None, None, None
     u_ref = np.concatenate([ref_pos[child], ref_ends[end]]).mean(axis=0) - ref_pos[s]
