@@ -69,6 +69,9 @@ class MapTree:
     # (N, 3) where each node's own extent ends (a rig leaf's geometry, a clip
     # leaf's end site): a branch's length runs to its leaf's tip. None: at the node.
     tips: np.ndarray | None = None
+    # (N,) -1, 0, +1: the side of the mirror plane each node's limb is on, when
+    # known better than from this pose's tips (a clip's joint names). None: from tips.
+    sides: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.names)
@@ -355,6 +358,8 @@ def map_skeletons(
 
 def _sides(tree: MapTree) -> np.ndarray:
     """(N,) -1, 0 or +1: the side of the mirror plane (x = 0) each node's tip is on."""
+    if tree.sides is not None:
+        return tree.sides.astype(np.float64)
     x = (tree.tips if tree.tips is not None else tree.positions)[:, 0]
     return np.where(np.abs(x) > tolerances.MAPPING_SIDE_MARGIN, np.sign(x), 0.0)
 

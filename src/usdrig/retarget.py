@@ -42,6 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from usdrig import tolerances
 from usdrig.mapping import JointMapping, MapTree, children_lists
 from usdrig.motion import Motion, rest_world_positions, world_matrices
 from usdrig.motion_align import MotionFrame, frames_positions, joint_side, reference_positions
@@ -183,12 +184,18 @@ def motion_map_tree(motion: Motion, frame: MotionFrame, joints: np.ndarray) -> M
         mine = np.flatnonzero(sk.end_site_parents == jj)
         if mine.size:
             tips[j] = ends[mine].mean(axis=0)
+    # Sides from the joint names where they say (a walking pose's feet may pass
+    # under the body), else from this pose's tips.
+    named = np.array([{"L": 1.0, "R": -1.0}.get(joint_side(sk.names[j]), np.nan) for j in joints])
+    tip_x = (tips[:, 0] - origin[0]) / height
+    by_pose = np.where(np.abs(tip_x) > tolerances.MAPPING_SIDE_MARGIN, np.sign(tip_x), 0.0)
     return MapTree(
         names=tuple(sk.names[j] for j in joints.tolist()),
         parents=parents,
         positions=(pos - origin) / height,
         share=share,
         tips=(tips - origin) / height,
+        sides=np.where(np.isnan(named), by_pose, named),
     )
 
 
