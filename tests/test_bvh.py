@@ -511,3 +511,26 @@ def test_local_rotations_match_scipy_intrinsic_euler() -> None:
         order = "".join(chans[c - int(m.channel_start[j])][0] for c in cols)
         want = Rotation.from_euler(order, data[:, cols], degrees=True).as_quat()
         np.testing.assert_allclose(np.abs(np.sum(q[:, j] * want, axis=-1)), 1.0, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("text", "fps"),
+    [
+        ("0.0333333", 30.0),
+        ("0.03333333", 30.0),
+        (".0083333", 120.0),
+        ("0.0416667", 24.0),
+        ("0.04", 25.0),
+        ("0.010000", 100.0),
+        ("0.1234", 1 / 0.1234),  # no whole rate within the text's rounding
+        ("0.033", 30.0),  # 1/30 written to three decimals
+        ("0.0330", 1 / 0.033),  # four decimals: 1/30 would be 0.0333
+        ("3.3333333e-02", 1 / 0.033333333),  # exponent form: taken as written
+    ],
+)
+def test_frame_rate_is_the_whole_rate_the_text_rounds(text: str, fps: float) -> None:
+    clip = (
+        "HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 3 Xrotation Yrotation Zrotation\n"
+        f" End Site\n {{\n  OFFSET 0 1 0\n }}\n}}\nMOTION\nFrames: 1\nFrame Time: {text}\n0 0 0\n"
+    )
+    assert parse_bvh(clip).fps == pytest.approx(fps, rel=1e-12)

@@ -203,7 +203,11 @@ def test_usdskel_world_positions_match_expected(shared_data: Path, tmp_path: Pat
     res = write_motion(shared_data / "motion" / rel, out)
     assert res.frames == exp["frames"]
     stage = Usd.Stage.Open(str(out))
-    assert stage.GetTimeCodesPerSecond() == pytest.approx(1.0 / float(exp["frame_time_text"]))
+    # The rate's frame time rounds to the file's Frame Time text (30 for "0.0333333").
+    text = exp["frame_time_text"].strip()
+    decimals = len(text.split(".", 1)[1]) if "." in text else 0
+    rate = stage.GetTimeCodesPerSecond()
+    assert abs(1.0 / rate - float(text)) <= 0.5 * 10.0**-decimals + 1e-15
     assert stage.GetEndTimeCode() == exp["frames"] - 1
     joints, pos = joint_world_positions(out)
     motion = read_bvh(shared_data / "motion" / rel)

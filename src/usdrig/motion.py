@@ -83,7 +83,22 @@ class Motion:
 
     @property
     def fps(self) -> float:
-        return 1.0 / self.frame_time
+        """Frames per second: 1 / Frame Time, or the whole rate the file rounded.
+
+        BVH writers print 1/30 s as ``0.03333333`` and 1/120 s as
+        ``0.0083333``. When a whole number of frames per second is within the
+        rounding of the decimals the file wrote, that number is the rate
+        (30, not 30.000003), so stage time codes per second are the clip's
+        real rate.
+        """
+        raw = 1.0 / self.frame_time
+        text = self.frame_time_text.strip()
+        if "." in text and "e" not in text.lower():
+            decimals = len(text.split(".", 1)[1])
+            whole = round(raw)
+            if whole > 0 and abs(1.0 / whole - self.frame_time) <= 0.5 * 10.0**-decimals:
+                return float(whole)
+        return raw
 
 
 # --------------------------------------------------------------------------- kinematics
