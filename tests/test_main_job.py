@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from pxr import Usd, UsdSkel
 
+from conftest import shared_data_dir
 from usdrig import api, demo
 from usdrig.errors import InputError
 from usdrig.validate import errors, validate_file
@@ -183,3 +184,23 @@ def test_real_models_and_clips(shared_data: Path, tmp_path: Path, model: str, cl
     assert np.degrees(2 * np.arccos(np.clip(w.min(), 0, 1))) > 5
     if clip == "zombie_zup.bvh":
         assert an.motion_frame.up_axis == "Z"
+
+
+def _all_pairs() -> list[tuple[str, str]]:
+    data = shared_data_dir()
+    manifest = data / "meshes" / "manifest.json"
+    if not manifest.is_file():
+        return [("(no shared data)", "")]
+    models = [e["file"] for e in json.loads(manifest.read_text())["models"] if e["parts"] > 1]
+    clips = sorted(p.name for p in (data / "motion" / "clips").glob("*.bvh"))
+    return [(m, c) for m in models for c in clips]
+
+
+@pytest.mark.parametrize(("model", "clip"), _all_pairs())
+def test_every_model_with_every_clip(shared_data: Path, model: str, clip: str) -> None:
+    """Every multi-part shared model with every shared clip: a valid animated stage, no crash."""
+    res = api.rig(shared_data / model, shared_data / "motion" / "clips" / clip)
+    assert res.mapping.n_mapped >= 1
+    anim = res.animated.retargeted.animation
+    assert anim.n_frames > 0 and np.isfinite(anim.rotations).all()
+    assert np.isfinite(anim.translations).all()
