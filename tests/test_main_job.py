@@ -204,3 +204,10 @@ def test_every_model_with_every_clip(shared_data: Path, model: str, clip: str) -
     anim = res.animated.retargeted.animation
     assert anim.n_frames > 0 and np.isfinite(anim.rotations).all()
     assert np.isfinite(anim.translations).all()
+
+
+def test_bad_clip_fails_before_the_model_is_read(tmp_path: Path) -> None:
+    """A missing clip is reported even when the model is missing too: it is read first."""
+    with pytest.raises(InputError, match="walk.bvh: file not found"):
+        api.rig(tmp_path / "missing.glb", tmp_path / "walk.bvh", output=tmp_path / "o.usda")
+    assert not (tmp_path / "o.usda").exists()

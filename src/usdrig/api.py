@@ -123,10 +123,12 @@ def rig(
 ) -> Result:
     """Rig *model* and build (and optionally write) its UsdSkel stage.
 
-    Steps, each timed in ``Result.timings``: ``read``, ``components``, the
-    rigging stages (``sampling``, ``contact_graph``, ``clustering``,
-    ``tree``), the ``usdrig.post_rig`` hooks (``post_rig:<name>``), ``stage``,
-    the ``usdrig.pre_write`` hooks (``pre_write:<name>``), ``validate`` and
+    Steps, each timed in ``Result.timings``: with a motion ``read_motion``
+    (first, so that a bad clip fails before the model's work), ``read``,
+    ``components``, the rigging stages (``sampling``, ``contact_graph``,
+    ``clustering``, ``tree``), with a motion ``mapping`` and ``retarget``, the
+    ``usdrig.post_rig`` hooks (``post_rig:<name>``), ``stage``, the
+    ``usdrig.pre_write`` hooks (``pre_write:<name>``), ``validate`` and
     ``write``.
 
     Parameters
@@ -190,6 +192,12 @@ def rig(
     target = check_output_path(output) if output is not None else None
     map_target = _check_mapping_output(mapping_output) if mapping_output is not None else None
     timings: dict[str, float] = {}
+    clip = None
+    if motion is not None:  # first: a bad clip fails before the model's work
+        t0 = time.perf_counter()
+        clip = load_motion(motion)
+        timings["read_motion"] = time.perf_counter() - t0
+        say(f"read {os.fspath(motion)}: {clip.skeleton.n_joints} joints, {clip.n_frames} frames")
 
     # 1. Read and split.
     t0 = time.perf_counter()
@@ -207,12 +215,6 @@ def rig(
     t0 = time.perf_counter()
     components = split(scene, opts.components)
     timings["components"] = time.perf_counter() - t0
-    clip = None
-    if motion is not None:
-        t0 = time.perf_counter()
-        clip = load_motion(motion)
-        timings["read_motion"] = time.perf_counter() - t0
-        say(f"read {os.fspath(motion)}: {clip.skeleton.n_joints} joints, {clip.n_frames} frames")
     say(
         f"read {model_text}: {scene.triangles.shape[0]} triangles, "
         f"{components.n_components} components ({opts.components})"
