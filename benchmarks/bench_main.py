@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import argparse
 import importlib.metadata
-import importlib.util
 import os
 import platform
 import statistics
@@ -44,6 +43,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from bench_rig import _bench_contact
 
 HERE = Path(__file__).resolve().parent
 BRAINSTEM = "meshes/brainstem/BrainStem.glb"
@@ -53,14 +53,6 @@ CLIMB = "motion/clips/cmu_01_03_climb.bvh"
 COMB_60 = (8, 7, 1, 3)
 TARGET_PROCESS = 3.0
 TARGET_RETARGET = 0.5
-
-
-def _bench_contact():
-    """bench_contact.py beside this file, imported by path (benchmarks/ is no package)."""
-    spec = importlib.util.spec_from_file_location("bench_contact", HERE / "bench_contact.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def _code_version() -> str:

@@ -340,9 +340,16 @@ def retarget(
         if s < 0:
             w_rot[t] = w_rot[p] if p >= 0 else np.eye(3)
         else:
+            # A rig limb joint that stands for a chain of clip limb joints (a toy's
+            # one-part arm for the clip's shoulder to fingers) turns with the
+            # chain's first joint and points along the whole chain.
+            start = s
+            if limb[s]:
+                start = _span_start(s, int(src[p]) if p >= 0 else -1, sk.parents, limb)
+            delta = rot[start] @ ref_rot[start].T
             v, u_ref, u_now = _bone_vectors(
                 t,
-                s,
+                start,
                 kids,
                 src,
                 is_desc,
@@ -353,30 +360,8 @@ def retarget(
                 ends,
                 ref_pos,
                 ref_ends,
+                tip_of=s,
             )
-            delta = rot[s] @ ref_rot[s].T
-            if limb[s]:
-                start = _span_start(s, int(src[p]) if p >= 0 else -1, sk.parents, limb)
-                if start != s:
-                    # One rig joint for a chain of clip limb joints (a toy's one-part
-                    # arm for the clip's shoulder to fingers): it turns with the
-                    # chain's first joint and points along the whole chain.
-                    delta = rot[start] @ ref_rot[start].T
-                    v, u_ref, u_now = _bone_vectors(
-                        t,
-                        start,
-                        kids,
-                        src,
-                        is_desc,
-                        piv,
-                        rig_frame_.centroids,
-                        sk,
-                        pos,
-                        ends,
-                        ref_pos,
-                        ref_ends,
-                        tip_of=s,
-                    )
             if v is None or not limb[s]:
                 w_rot[t] = delta
             else:
