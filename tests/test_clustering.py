@@ -71,6 +71,38 @@ def test_attach_merges_a_part_mostly_in_contact() -> None:
     assert res.labels.tolist() == [0, 0, 1]
 
 
+def test_satellites_join_their_host() -> None:
+    """Three tufts in a row on a head, each touching the head: all join it.
+
+    A finger chain on a palm (only its base touches the palm) stays, and so
+    does a part too large for its host.
+    """
+    from dataclasses import replace
+
+    # 0 head; 1-2-3 tufts, each touching the head; 4 palm, 5-6 a finger chain
+    # (only 5 touches the palm); 7 a big part touching the head and tuft 3.
+    centres = [
+        [0, 0, 0],
+        [1, 1, 0],
+        [0, 1, 0],
+        [-1, 1, 0],
+        [3, 0, 0],
+        [4, 0, 0],
+        [5, 0, 0],
+        [-2, 0, 0],
+    ]
+    edges = [[0, 1], [0, 2], [0, 3], [1, 2], [2, 3], [0, 4], [4, 5], [5, 6], [0, 7], [3, 7]]
+    inp = make_input(centres, edges)
+    areas = np.array([10.0, 0.5, 0.9, 0.5, 3.0, 0.2, 0.2, 6.0])
+    inp = replace(inp, areas=areas)
+    res = collapse(inp, Criteria(branch="", cycle=False, satellite=0.1))
+    labels = res.labels.tolist()
+    assert labels[1] == labels[2] == labels[3] == labels[0]  # tufts merged into the head
+    assert len({labels[0], labels[4], labels[5], labels[6], labels[7]}) == 5
+    off = collapse(inp, Criteria(branch="", cycle=False))
+    assert off.n_clusters == 8
+
+
 def test_low_resolution_continues_from_high_resolution() -> None:
     centres = [[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0], [3.1, 0, 0]]
     edges = [[0, 1], [1, 2], [2, 3], [3, 4]]

@@ -66,6 +66,10 @@ class Criteria:
     # at most this fraction of its area, collapses into it despite the
     # symmetry rule; 0 disables.
     leaf_ratio: float = 0.0
+    # Ours: a part with two or more neighbours, all of them touching one host
+    # part too (a tuft of hair among others on a head), collapses into that host
+    # when it has at most this fraction of the host's area; 0 disables.
+    satellite: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -152,6 +156,15 @@ class _State:
             nb = 0.0 if (i, j) in bridges else 1.0
             self.nbr[i][j] = [1.0, float(inp.touch[e, 0]), float(inp.touch[e, 1]), nb]
             self.nbr[j][i] = [1.0, float(inp.touch[e, 1]), float(inp.touch[e, 0]), nb]
+        # Original nodes each node is a satellite of (see Criteria.satellite).
+        self.sat_hosts: list[frozenset[int]] = [frozenset()] * n
+        for a in range(n):
+            nbrs = self.nbr[a]
+            if len(nbrs) >= 2:
+                self.sat_hosts[a] = frozenset(
+                    h for h in nbrs if all(k == h or k in self.nbr[h] for k in nbrs)
+                )
+        self.size = np.ones(n, np.int64)
         self.history: list[tuple[int, int]] = []
         self.costs: list[float] = []
         self.xyz: list[tuple[float, float, float]] = [tuple(p) for p in self.pos.tolist()]
@@ -190,6 +203,17 @@ class _State:
                     ):
                         return True
             return False
+        if crit.satellite > 0:
+            for sat, host in ((i, j), (j, i)):
+                # A node that is still one original part, a satellite of the host
+                # node (by the input graph, so the last tuft still counts once its
+                # neighbours have joined the host).
+                if (
+                    self.size[sat] == 1
+                    and host in self.sat_hosts[sat] | self._absorbed_hosts(sat, host)
+                    and self.area[sat] <= crit.satellite * self.area[host]
+                ):
+                    return True
         if crit.branch == "both" and di > 2 and dj > 2:
             if crit.branch_on_plane or mask != _CENTRE_ONLY:
                 return True
@@ -215,6 +239,18 @@ class _State:
                 return True
         return False
 
+    def _absorbed_hosts(self, sat: int, host: int) -> frozenset[int]:
+        """{host} if an original host of *sat* now belongs to node *host*, else empty."""
+        for h in self.sat_hosts[sat]:
+            if self._root(h) == host:
+                return frozenset((host,))
+        return frozenset()
+
+    def _root(self, a: int) -> int:
+        while self.parent[a] != a:
+            a = int(self.parent[a])
+        return a
+
     def _mirrored_leaf_on_plane(self, leaf: int, host: int) -> bool:
         return (
             len(self.nbr[leaf]) == 1
@@ -235,6 +271,7 @@ class _State:
         self.q[i] += self.q[j]
         self.area[i] += self.area[j]
         self.samples[i] += self.samples[j]
+        self.size[i] += self.size[j]
         self.side[i] = side
         self.nbr[i].pop(j, None)  # preset merges join nodes that need not touch
         self.nbr[j].pop(i, None)

@@ -30,6 +30,7 @@ HIGH_RESOLUTION = Criteria(
     branch_on_plane=False,
     nested=tolerances.NESTED_FRACTION,
     leaf_ratio=tolerances.LEAF_RATIO,
+    satellite=tolerances.SATELLITE_RATIO,
     cycle=False,
     attach=tolerances.ATTACH_FRACTION,
 )

@@ -101,3 +101,7 @@ MAPPING_SIDE_MARGIN: float = 0.02
 MAPPING_SIDE_PENALTY: float = 1.0
 # Clip poses the mapping tries besides the reference pose (usdrig.animate).
 MAPPING_POSES: int = 5
+# A part whose neighbours (two or more) all touch one host part too, with at
+# most this fraction of the host's area, collapses into the host (tufts of hair
+# on a head; usdrig.clustering.Criteria.satellite).
+SATELLITE_RATIO: float = 0.1
