@@ -211,3 +211,22 @@ def test_bad_clip_fails_before_the_model_is_read(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="walk.bvh: file not found"):
         api.rig(tmp_path / "missing.glb", tmp_path / "walk.bvh", output=tmp_path / "o.usda")
     assert not (tmp_path / "o.usda").exists()
+
+
+def _edge_clips() -> list[str]:
+    folder = shared_data_dir() / "motion" / "edge"
+    return sorted(p.name for p in folder.glob("*.bvh")) or ["(no shared data)"]
+
+
+@pytest.mark.parametrize("clip", _edge_clips())
+def test_parser_edge_clips_drive_a_model(shared_data: Path, clip: str) -> None:
+    """The BVH parsers' edge cases (odd layouts, one frame, two roots) in the main job."""
+    model = shared_data / "meshes" / "kenney-mini" / "character-male-a.glb"
+    path = shared_data / "motion" / "edge" / clip
+    if clip == "zero_frames.bvh":
+        with pytest.raises(InputError, match="no frames"):
+            api.rig(model, path)
+        return
+    res = api.rig(model, path)
+    assert res.mapping.n_mapped >= 1
+    assert np.isfinite(res.animated.retargeted.animation.rotations).all()
