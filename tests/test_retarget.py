@@ -95,9 +95,35 @@ def test_root_motion_modes(robot, mode: str) -> None:
     elif mode == "in-place":
         np.testing.assert_allclose(travel[:, [0, 2]], 0.0, atol=1e-12)
     else:
+        # Horizontally the root travels as the clip's does, scaled (vertically the
+        # feet-on-the-ground correction decides, see the next test).
         clip_root = world_positions(motion)[:, an.motion_joints[an.mapping.source[0]]]
         clip_travel = (clip_root - clip_root[0]) @ an.motion_frame.rotation.T
-        np.testing.assert_allclose(travel, clip_travel * an.retargeted.scale, atol=1e-9)
+        np.testing.assert_allclose(
+            travel[:, [0, 2]], clip_travel[:, [0, 2]] * an.retargeted.scale, atol=1e-9
+        )
+
+
+@pytest.mark.parametrize("mode", ["full", "in-place"])
+def test_feet_stay_on_the_ground(robot, mode: str) -> None:
+    """The posed model's lowest vertex is where the clip's lowest point is, scaled."""
+    details, motion = robot
+    an = animate(details, motion, root_motion=mode)
+    rig, rf = an.rig, an.rig_frame
+    vj = rig.vertex_joint
+    pts = rig.model.scene.points[vj >= 0] @ rf.to_canonical.T
+    j = vj[vj >= 0]
+    r, p = an.retargeted.world_rotations, an.retargeted.world_positions
+    lowest = np.array(
+        [
+            (np.einsum("nij,nj->ni", r[f, j], pts - rf.pivots[j]) + p[f, j])[:, 1].min()
+            for f in range(motion.n_frames)
+        ]
+    )
+    clip = world_positions(motion, end_sites=True) @ an.motion_frame.rotation.T
+    clip_low = clip[..., 1].min(axis=1)
+    target = rf.ground + an.retargeted.scale * (clip_low - np.percentile(clip_low, 5))
+    np.testing.assert_allclose(lowest, target, atol=0.005 * rf.height)
 
 
 def test_low_resolution_tree_is_a_quotient(robot) -> None:

@@ -27,8 +27,10 @@ the model's own upright posture. Joints without a source keep their rest
 orientation relative to their parent.
 Every non-root joint stays at its rest offset from its parent (rigid parts do
 not stretch), so children stay attached where their parts meet the parent's.
-The root's translation is the displacement of its source joint, scaled by the
-ratio of hip heights (target over clip), with ``root_motion``:
+The root's translation is the travel of its source joint (horizontally since
+the first frame; vertically its height above the clip's floor against its
+height in the reference pose), scaled by the ratio of hip heights (target over
+clip), with ``root_motion``:
 
 - ``full``: all of it;
 - ``in-place``: vertical only (the model bobs but does not travel);
@@ -74,6 +76,9 @@ class RigFrame:
     height: float  # model height (canonical Y extent of the geometry)
     ground: float  # lowest canonical Y of the geometry
     centre: np.ndarray  # (3,) horizontal bbox centre (y = 0)
+    # Each joint's support points (canonical, rest): its vertices extreme along
+    # 26 directions, enough to find the lowest point of the posed model.
+    support: tuple[np.ndarray, ...] = ()
 
 
 def rig_frame(rig: Rig, centroids: np.ndarray, areas: np.ndarray) -> RigFrame:
@@ -94,6 +99,16 @@ def rig_frame(rig: Rig, centroids: np.ndarray, areas: np.ndarray) -> RigFrame:
         cen[:, a] = np.bincount(rig.component_joint, weights=areas * centroids[:, a], minlength=k)
     cen /= np.maximum(area, 1e-300)[:, None]
     height = float(hi[1] - lo[1]) or float(np.linalg.norm(hi - lo)) or 1.0
+    vj = rig.vertex_joint
+    all_pts = rig.model.scene.points @ m.T
+    support = []
+    for j in range(k):
+        mine = all_pts[vj == j]
+        if mine.shape[0] == 0:
+            support.append(np.zeros((0, 3)))
+            continue
+        pick = np.unique(np.argmax(mine @ _DIRECTIONS.T, axis=0))
+        support.append(mine[pick])
     return RigFrame(
         to_canonical=m,
         pivots=rig.joint_positions @ m.T,
@@ -102,7 +117,21 @@ def rig_frame(rig: Rig, centroids: np.ndarray, areas: np.ndarray) -> RigFrame:
         height=height,
         ground=float(lo[1]),
         centre=np.array([(lo[0] + hi[0]) / 2, 0.0, (lo[2] + hi[2]) / 2]),
+        support=tuple(support),
     )
+
+
+# The 26 directions of the 3 x 3 x 3 grid around the origin.
+_DIRECTIONS = np.array(
+    [
+        (x, y, z)
+        for x in (-1, 0, 1)
+        for y in (-1, 0, 1)
+        for z in (-1, 0, 1)
+        if (x, y, z) != (0, 0, 0)
+    ],
+    float,
+)
 
 
 def rig_map_tree(rig: Rig, frame: RigFrame) -> MapTree:
@@ -370,7 +399,7 @@ def retarget(
                 moved = np.swapaxes(guess @ v.T, 1, 2)  # (F, n, 3)
                 w_rot[t] = _align(moved, u_now) @ guess
         if p < 0:
-            disp = (pos[root_src] - ref_pos[root_src]) * scale
+            disp = _root_travel(pos, ends, root_src, ref_pos, frame.ground) * scale
             if root_motion == "in-place":
                 disp[:, [0, 2]] = 0.0
             elif root_motion == "none":
@@ -379,8 +408,62 @@ def retarget(
         else:
             w_pos[t] = w_pos[p] + w_rot[p] @ (piv[t] - piv[p])
 
+    if root_motion != "none" and f:
+        # Feet on the ground: the model's lowest point follows the clip's lowest
+        # point above its floor (scaled), so that proportions that differ from
+        # the clip's neither float the model nor sink it.
+        w_pos[:, :, 1] += _ground_correction(rig_frame_, w_rot, w_pos, pos, ends, scale)[None]
     anim = _to_local(rig, rig_frame_.to_canonical, w_rot, w_pos, motion.fps, mapping)
     return RetargetResult(anim, np.moveaxis(w_rot, 0, 1), np.moveaxis(w_pos, 0, 1), scale)
+
+
+def _ground_correction(
+    rf: RigFrame,
+    w_rot: np.ndarray,
+    w_pos: np.ndarray,
+    pos: np.ndarray,
+    ends: np.ndarray,
+    scale: float,
+) -> np.ndarray:
+    """(F,) vertical shift putting the posed model's lowest point where the clip's is."""
+    f = w_pos.shape[1]
+    lowest = np.full(f, np.inf)
+    for t, pts in enumerate(rf.support):
+        if pts.shape[0] == 0:
+            continue
+        rel = (pts - rf.pivots[t]).T  # (3, n)
+        y = w_rot[t][:, 1, :] @ rel + w_pos[t][:, 1:2]  # (F, n)
+        lowest = np.minimum(lowest, y.min(axis=1))
+    if not np.isfinite(lowest).all():
+        return np.zeros(f)
+    clip_low = pos[..., 1].min(axis=0)
+    if ends.shape[0]:
+        clip_low = np.minimum(clip_low, ends[..., 1].min(axis=0))
+    floor = float(np.percentile(clip_low, 5))
+    target = rf.ground + scale * (clip_low - floor)
+    return target - lowest
+
+
+def _root_travel(
+    pos: np.ndarray, ends: np.ndarray, root: int, ref_pos: np.ndarray, ref_ground: float
+) -> np.ndarray:
+    """(F, 3) the clip root's travel, canonical clip units: horizontal since the
+    first frame, vertical as its height above the clip's floor minus its height
+    above the ground in the reference pose.
+
+    A rest pose built from OFFSETs stands wherever the file put the root (CMU:
+    hips at the origin), while the frames stand on the mocap floor; comparing
+    the two directly floated the CMU walk's models by their hip height. The
+    floor is the 5th percentile over frames of the lowest joint or end site
+    (robust to a jump's airborne frames and to a stray low frame).
+    """
+    lowest = pos[..., 1].min(axis=0)
+    if ends.shape[0]:
+        lowest = np.minimum(lowest, ends[..., 1].min(axis=0))
+    floor = float(np.percentile(lowest, 5))
+    travel = pos[root] - pos[root][:1]
+    travel[:, 1] = (pos[root][:, 1] - floor) - (ref_pos[root, 1] - ref_ground)
+    return travel
 
 
 def _hip_scale(
