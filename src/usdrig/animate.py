@@ -53,19 +53,29 @@ class Animated:
     timings: dict = field(default_factory=dict)
 
 
-def mapping_root(rig: Rig, areas: np.ndarray) -> int:
-    """The joint the mapping roots the rig at: the joint tree's most central joint.
+def mapping_root(rig: Rig, areas: np.ndarray, positions: np.ndarray, hips: np.ndarray) -> int:
+    """The joint the mapping roots the rig at: a central joint where the clip's hips are.
 
     The rig's own root is the contact-graph node of highest betweenness (the
     paper's choice), which on a toy with a big many-part head is the head; the
-    animation skeleton is rooted at its hips, the centre of its tree. Rooting
-    the joint tree at its own centre (highest betweenness in the tree, then
-    largest area, then lowest index) makes the two comparable branch by branch.
+    animation skeleton is rooted at its hips. Among the joint tree's central
+    joints (tree betweenness at least half the highest), the one nearest the
+    clip's hips (both skeletons at unit height, ground at 0, centred) roots the
+    mapping: the tree's centre alone was a shoulder part on BrainStem, and its
+    branches to the legs then ran through the chest. Ties: larger area, lower
+    index.
+
+    Parameters
+    ----------
+    positions : (K, 3) the rig's joint pivots, unit height (``rig_map_tree``)
+    hips : (3,) the clip's hips, the same way (``motion_map_tree``)
     """
     _deg, bet = tree_centralities(rig.joint_parents)
     area = np.bincount(rig.component_joint, weights=areas, minlength=rig.n_joints)
-    order = np.lexsort((np.arange(rig.n_joints), -area, -np.round(bet, 12)))
-    return int(order[0])
+    central = np.flatnonzero(bet >= 0.5 * bet.max()) if bet.max() > 0 else np.arange(rig.n_joints)
+    dist = np.linalg.norm(positions[central] - hips, axis=1)
+    order = np.lexsort((central, -area[central], np.round(dist, 9)))
+    return int(central[order[0]])
 
 
 def reroot(rig: Rig, new_root: int, areas: np.ndarray, centroids: np.ndarray) -> Rig:
@@ -167,13 +177,16 @@ def animate(
     t: dict[str, float] = {}
     t0 = time.perf_counter()
     areas, centroids = details.samples.area, details.samples.centroid
-    rig = reroot(details.rig, mapping_root(details.rig, areas), areas, centroids)
     try:
         frame = motion_frame(motion, motion_up_axis)
     except ValueError as exc:
         raise InputError(str(exc), file=motion.file or None, hint="use Y or Z") from exc
-    rf = rig_frame(rig, centroids, areas)
     joints = motion_subtree(motion, frame.hips)
+    as_rigged = rig_map_tree(details.rig, rig_frame(details.rig, centroids, areas))
+    hips = motion_map_tree(motion, frame, joints).positions[0]
+    root = mapping_root(details.rig, areas, as_rigged.positions, hips)
+    rig = reroot(details.rig, root, areas, centroids)
+    rf = rig_frame(rig, centroids, areas)
     target = rig_map_tree(rig, rf)
     low_of_joint, low_parents = low_resolution_tree(rig, details.low.labels)
     comps = [np.flatnonzero(rig.component_joint == j) for j in range(rig.n_joints)]
