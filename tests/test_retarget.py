@@ -10,7 +10,8 @@ from usdrig.animate import animate, low_resolution_tree
 from usdrig.components import split
 from usdrig.io import load_motion, load_scene
 from usdrig.motion import world_positions
-from usdrig.motion_align import joint_side
+from usdrig.motion_align import joint_side, reference_positions
+from usdrig.retarget import _limb_joints, _span_start
 from usdrig.rigging import rig_model
 
 
@@ -48,8 +49,15 @@ def bone_vectors_agree(an, motion, details) -> tuple[float, int]:
             a = int(sk.parents[a])
         if a != src[p]:
             continue  # the child's clip joint does not descend from the parent's
+        # A joint standing for a chain of clip limb joints points along the
+        # whole chain, from its first limb joint (retarget._span_start).
+        gp = int(rig.joint_parents[p])
+        limb = _limb_joints(
+            sk, reference_positions(motion, an.motion_frame), an.motion_frame.height
+        )
+        start = _span_start(int(src[p]), int(src[gp]) if gp >= 0 else -1, sk.parents, limb)
         ours = w_pos[:, c] - w_pos[:, p]
-        theirs = pos[:, src[c]] - pos[:, src[p]]
+        theirs = pos[:, src[c]] - pos[:, start]
         cos = np.einsum("fi,fi->f", ours, theirs) / (
             np.linalg.norm(ours, axis=1) * np.linalg.norm(theirs, axis=1)
         )
