@@ -169,3 +169,25 @@ def test_clip_units_do_not_matter(robot) -> None:
     assert b.scale == pytest.approx(a.scale * 100.0)
     np.testing.assert_allclose(b.world_rotations, a.world_rotations, atol=1e-9)
     np.testing.assert_allclose(b.world_positions, a.world_positions, atol=1e-9)
+
+
+def test_matrix_to_quaternion_matches_scipy() -> None:
+    """Random rotations, half-turns and near half-turns (w ~ 0), compared as abs(dot)."""
+    from scipy.spatial.transform import Rotation
+
+    from usdrig.retarget import matrix_to_quaternion
+
+    rng = np.random.default_rng(7)
+    axes = rng.normal(size=(200, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    rots = [
+        Rotation.random(500, random_state=3),
+        Rotation.from_rotvec(np.pi * axes),
+        Rotation.from_rotvec((np.pi - 1e-7) * axes),
+        Rotation.from_matrix(np.stack([np.eye(3), np.diag([1.0, -1, -1]), np.diag([-1.0, 1, -1])])),
+    ]
+    for r in rots:
+        q = matrix_to_quaternion(r.as_matrix())
+        np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
+        dot = np.abs(np.einsum("ni,ni->n", q, r.as_quat()))
+        np.testing.assert_allclose(dot, 1.0, atol=1e-9)
