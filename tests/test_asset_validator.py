@@ -109,12 +109,14 @@ def outputs(shared_data: Path, tmp_path_factory: pytest.TempPathFactory) -> dict
         _cli("motion", shared_data / WALK, files[f"walk.{ext}"])
         files[f"leela.{ext}"] = out / f"leela.{ext}"
         _cli("rig", shared_data / LEELA, files[f"leela.{ext}"])
+        files[f"robot_walk.{ext}"] = out / f"robot_walk.{ext}"
+        _cli(out / "demo" / "robot.glb", shared_data / WALK, files[f"robot_walk.{ext}"])
     files["tractor.usda"] = out / "tractor.usda"
     _cli("rig", shared_data / TRACTOR, files["tractor.usda"], "--components", "prims", "--as-layer")
     return files
 
 
-CASES = ["robot", "walk", "leela"]
+CASES = ["robot", "walk", "leela", "robot_walk"]
 
 
 def _assert_no_errors(errors: list[Issue], name: str) -> None:
@@ -134,13 +136,21 @@ def test_usda_output_fails_only_the_ascii_rule(
     path = outputs[f"{name}.usda"]
     issues = _issues(engine, path)
     ascii_issues = [i for i in issues if i.rule == ASCII_RULE]
-    # The exception, exactly: one FAILURE of the ASCII rule, about this layer.
-    assert len(ascii_issues) == 1, _show(ascii_issues)
-    (only,) = ascii_issues
-    assert only.severity == "FAILURE"
-    assert f"in '{path}' have large" in only.message
-    kind = "numbers of time samples" if name == "walk" else "array lengths"
-    assert f"have large {kind}" in only.message
+    # The exception, exactly: the ASCII rule's FAILUREs about this layer, one per
+    # kind of large data it holds (the animated rig has both).
+    kinds = {
+        "robot": {"array lengths"},
+        "leela": {"array lengths"},
+        "walk": {"numbers of time samples"},
+        "robot_walk": {"array lengths", "numbers of time samples"},
+    }[name]
+    assert len(ascii_issues) == len(kinds), _show(ascii_issues)
+    found = set()
+    for issue in ascii_issues:
+        assert issue.severity == "FAILURE"
+        assert f"in '{path}' have large" in issue.message
+        found |= {k for k in kinds if f"have large {k}" in issue.message}
+    assert found == kinds
     # Apart from it the text file is judged exactly as its binary twin.
     rest = [i for i in issues if i.rule != ASCII_RULE]
     assert rest == _issues(engine, outputs[f"{name}.usdc"])
