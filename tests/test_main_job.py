@@ -230,3 +230,12 @@ def test_parser_edge_clips_drive_a_model(shared_data: Path, clip: str) -> None:
     res = api.rig(model, path)
     assert res.mapping.n_mapped >= 1
     assert np.isfinite(res.animated.retargeted.animation.rotations).all()
+
+
+def test_result_and_stage_share_the_driven_rig(inputs) -> None:
+    """The rig re-rooted for the clip is the one in Result.rig, Result.details and the stage."""
+    robot, walk = inputs
+    res = api.rig(robot, walk)
+    assert res.details.rig is res.rig is res.animated.rig
+    skel = skeleton(res.stage)
+    assert list(skel.GetJointNamesAttr().Get()) == list(res.rig.joint_names)

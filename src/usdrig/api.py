@@ -252,6 +252,10 @@ def rig(
             f"mapped {animated.mapping.n_mapped} of {rigged.n_joints} joints onto "
             f"{len(animated.motion_joints)} clip joints; retargeted {clip.n_frames} frames"
         )
+        # From here on the rig is the one the clip drives (re-rooted for it), so
+        # that hooks, the stage and the Result all see the joints that are written.
+        rigged = animated.rig
+        details = replace(details, rig=rigged)
     if hooks:
         warnings.extend(_hooks.run(_hooks.POST_RIG, details, context, timings))
 
@@ -265,7 +269,7 @@ def rig(
         warnings.extend(built.warnings)
     else:
         stage = rig_to_stage(
-            animated.rig if animated is not None else rigged,
+            rigged,
             root_name=opts.root_name,
             animation=animated.retargeted.animation if animated is not None else None,
             source_motion=motion,
@@ -292,7 +296,7 @@ def rig(
         say(f"wrote {map_target}")
     return Result(
         stage=stage,
-        rig=animated.rig if animated is not None else rigged,
+        rig=rigged,
         mapping=animated.mapping if animated is not None else None,
         warnings=tuple(warnings),
         timings=MappingProxyType(timings),
