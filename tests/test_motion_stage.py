@@ -224,3 +224,12 @@ def test_usdskel_world_positions_match_expected(shared_data: Path, tmp_path: Pat
             checked += 1
     assert checked >= len(exp["world_positions"]) * len(exp["joints"])
     assert errors(validate_file(out)) == []
+
+
+def test_motion_up_axis_auto_detects_a_z_up_clip(shared_data: Path, tmp_path: Path) -> None:
+    """`auto` on the Z-up zombie writes what `--motion-up-axis Z` writes."""
+    clip = shared_data / "motion" / "clips" / "zombie_zup.bvh"
+    auto, given = tmp_path / "auto.usda", tmp_path / "given.usda"
+    write_motion(clip, auto, MotionOptions(motion_up_axis="auto", up_axis="Y"))
+    write_motion(clip, given, MotionOptions(motion_up_axis="Z", up_axis="Y"))
+    assert auto.read_bytes() == given.read_bytes()

@@ -143,9 +143,10 @@ def _parser_motion(sub: argparse._SubParsersAction) -> None:
     p.add_argument("out", help="output .usda, .usdc or .usd")
     p.add_argument(
         "--motion-up-axis",
-        choices=("Y", "Z"),
+        choices=("Y", "Z", "auto"),
         default="Y",
-        help="up axis the clip was recorded in (default Y, the BVH convention)",
+        help="up axis the clip was recorded in (default Y, the BVH convention; auto: "
+        "detected from the skeleton, as the main job does)",
     )
     p.add_argument(
         "--motion-meters-per-unit",

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +32,7 @@ from usdrig.usdstage import StageSettings, create_stage, save_stage, valid_ident
 class MotionOptions:
     """How a clip is placed on the stage."""
 
-    motion_up_axis: str = "Y"  # up axis the clip was recorded in
+    motion_up_axis: str = "Y"  # up axis the clip was recorded in; "auto": detected
     motion_meters_per_unit: float = 0.01  # size of one clip unit in metres
     up_axis: str | None = None  # stage up axis; None: the clip's
     meters_per_unit: float | None = None  # stage units; None: the clip's
@@ -116,8 +116,25 @@ def rest_pose_matrices(
 
 
 def motion_to_stage(motion: Motion, options: MotionOptions | None = None) -> MotionStageResult:
-    """Build an in-memory UsdSkel stage for *motion*."""
+    """Build an in-memory UsdSkel stage for *motion*.
+
+    ``options.motion_up_axis = "auto"`` detects the clip's up axis as the main
+    job does (:func:`usdrig.motion_align.motion_frame`: feet to hips); a clip
+    that stands along X or upside down is taken as Y-up, with a warning.
+    """
     options = options or MotionOptions()
+    notes: list[str] = []
+    if options.motion_up_axis == "auto":
+        from usdrig.motion_align import motion_frame
+
+        found = motion_frame(motion).up_axis
+        if found not in ("Y", "Z"):
+            notes.append(
+                f"{motion.file}: the clip stands along {found}; converted as Y-up "
+                "(give --motion-up-axis Y or Z)"
+            )
+            found = "Y"
+        options = replace(options, motion_up_axis=found)
     up = options.up_axis or options.motion_up_axis
     mpu = options.meters_per_unit or options.motion_meters_per_unit
     f = motion.n_frames
@@ -165,7 +182,7 @@ def motion_to_stage(motion: Motion, options: MotionOptions | None = None) -> Mot
         joints=joints,
         frames=f,
         fps=motion.fps,
-        warnings=motion.warnings,
+        warnings=(*motion.warnings, *notes),
     )
 
 
