@@ -16,13 +16,13 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
-import os
 import tempfile
 import time
 from collections import Counter
 from pathlib import Path
 
 import omni.asset_validator as oav
+from benchdata import default_data_dir
 
 from usdrig.cli import main as usdrig
 
@@ -51,9 +51,7 @@ def outputs(data: Path, out: Path) -> dict[str, Path]:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    default = os.environ.get("USDRIG_TEST_DATA") or str(
-        Path(__file__).resolve().parents[2] / "shared" / "data"
-    )
+    default = str(default_data_dir())
     ap.add_argument("--data", default=default)
     args = ap.parse_args()
     engine = oav.ValidationEngine()

@@ -30,6 +30,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from benchdata import default_data_dir
+
 ROOT = Path(__file__).resolve().parent.parent
 
 # The child processes print one line "BENCH {json}" with their own timings.
@@ -60,11 +62,6 @@ t2 = time.perf_counter()
 print("BENCH " + json.dumps({"import": t1 - t0, "work": t2 - t1, "rc": rc}), flush=True)
 sys.exit(rc)
 """
-
-
-def default_data() -> Path:
-    env = os.environ.get("USDRIG_TEST_DATA")
-    return Path(env) if env else ROOT.parent / "shared" / "data"
 
 
 def run_child(code: str, args: list[str]) -> tuple[float, dict, subprocess.CompletedProcess]:
@@ -118,7 +115,7 @@ def summary(name: str, runs: list[tuple[float, dict]]) -> dict[str, float]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--data", type=Path, default=default_data())
+    ap.add_argument("--data", type=Path, default=default_data_dir())
     ap.add_argument("--runs", type=int, default=3)
     args = ap.parse_args(argv)
     model = args.data / "meshes" / "brainstem" / "BrainStem.glb"

@@ -16,7 +16,6 @@ Run: ``python benchmarks/bench_contact.py [--data DIR] [--runs N] [--table]``.
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import sys
 import time
@@ -265,9 +264,9 @@ def _rigeval_edges(rigeval, model: Model) -> set[tuple[int, int]]:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    default = os.environ.get("USDRIG_TEST_DATA") or str(
-        Path(__file__).resolve().parents[2] / "shared" / "data"
-    )
+    from benchdata import default_data_dir  # here: tests import this module by path
+
+    default = str(default_data_dir())
     ap.add_argument("--data", default=default)
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--table", action="store_true", help="print the epsilon table instead")

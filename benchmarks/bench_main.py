@@ -44,6 +44,7 @@ from pathlib import Path
 
 import numpy as np
 from bench_rig import _bench_contact
+from benchdata import default_data_dir
 
 HERE = Path(__file__).resolve().parent
 BRAINSTEM = "meshes/brainstem/BrainStem.glb"
@@ -205,7 +206,7 @@ def _met(value: float, target: float) -> str:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    default = os.environ.get("USDRIG_TEST_DATA") or str(HERE.parents[1] / "shared" / "data")
+    default = str(default_data_dir())
     ap.add_argument("--data", default=default, help="shared data folder (default %(default)s)")
     ap.add_argument("--runs", type=int, default=5, help="runs of the whole job (default 5)")
     ap.add_argument(

@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import tempfile
 from pathlib import Path
 
 from bench_contact import median_seconds  # benchmarks/ is on sys.path when run as a script
+from benchdata import default_data_dir
 
 from usdrig.components import split
 from usdrig.io import load_scene
@@ -24,9 +24,7 @@ from usdrig.motion_stage import write_motion
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    default = os.environ.get("USDRIG_TEST_DATA") or str(
-        Path(__file__).resolve().parents[2] / "shared" / "data"
-    )
+    default = str(default_data_dir())
     ap.add_argument("--data", default=default)
     ap.add_argument("--runs", type=int, default=5)
     args = ap.parse_args()

@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import json
-import os
 import platform
 import resource
 import shutil
@@ -41,6 +40,8 @@ import tempfile
 import time
 import tracemalloc
 from pathlib import Path
+
+from benchdata import default_data_dir
 
 HERE = Path(__file__).resolve().parent
 STAGES = ("sampling", "contact_graph", "clustering", "tree")
@@ -277,7 +278,7 @@ def report(bs: dict, proc: dict, lamp: dict, scale: dict[int, dict], runs: int, 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    default = os.environ.get("USDRIG_TEST_DATA") or str(HERE.parents[1] / "shared" / "data")
+    default = str(default_data_dir())
     ap.add_argument("--data", default=default)
     ap.add_argument("--runs", type=int, default=5, help="runs per median (default 5)")
     ap.add_argument("--scale-runs", type=int, default=3, help="runs per synthetic size (default 3)")

@@ -15,11 +15,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import tempfile
 from pathlib import Path
 
+from benchdata import default_data_dir
 from quality_rig import CHARACTERS, models, run_rigeval
 
 from usdrig.api import rig
@@ -51,9 +51,7 @@ def measure(model: Path, gt: Path, clip: Path, out_dir: Path, rigeval: Path) -> 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    default = os.environ.get("USDRIG_TEST_DATA") or str(
-        Path(__file__).resolve().parents[2] / "shared" / "data"
-    )
+    default = str(default_data_dir())
     ap.add_argument("--data", default=default)
     ap.add_argument("--clips", nargs="*", default=None, help="clip file names in motion/clips")
     ap.add_argument("--models", nargs="*", default=None, help="only these model file names")

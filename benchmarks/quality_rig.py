@@ -14,13 +14,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
+from benchdata import default_data_dir
 
 from usdrig.api import Options, rig
 
@@ -95,9 +95,7 @@ def measure(model: Path, gt: Path, out_dir: Path, rigeval: Path, components: str
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    default = os.environ.get("USDRIG_TEST_DATA") or str(
-        Path(__file__).resolve().parents[2] / "shared" / "data"
-    )
+    default = str(default_data_dir())
     ap.add_argument("--data", default=default)
     ap.add_argument("--out", default=None, help="keep the rigged stages in this folder")
     ap.add_argument("--json", default=None, help="also write the rows as JSON")
