@@ -98,14 +98,17 @@ class Result:
 
     stage: Usd.Stage  # the stage written to ``output``, or to be written
     rig: Rig
-    # The joint mapping onto the motion's skeleton; None when no motion was given.
-    mapping: JointMapping | None
     warnings: tuple[str, ...]  # the reader's, the rig's, the layer's and the hooks'
     timings: Mapping[str, float]  # step -> seconds, in the order the steps ran
     output: Path | None  # the written file, None when nothing was written
     details: RigResult  # the rigging stages' products (samples, contact graph, clusters)
     animated: Animated | None = None  # mapping, canonical frames and retargeted clip
     mapping_output: Path | None = None  # the mapping file written, if asked
+
+    @property
+    def mapping(self) -> JointMapping | None:
+        """The joint mapping onto the motion's skeleton; None when no motion was given."""
+        return self.animated.mapping if self.animated is not None else None
 
 
 def rig(
@@ -297,7 +300,6 @@ def rig(
     return Result(
         stage=stage,
         rig=rigged,
-        mapping=animated.mapping if animated is not None else None,
         warnings=tuple(warnings),
         timings=MappingProxyType(timings),
         output=target,

@@ -385,16 +385,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
     for w in rest.warnings:
         con.warn(w)
     con.progress(f"wrote {walk_usda} (the walk alone) and {rest.output} (the rig at rest)")
-    job = argparse.Namespace(
-        model=robot,
-        motion=walk,
-        out=out,
-        components="islands",
-        epsilon=None,
-        mapping=None,
-        mapping_out=os.path.join(folder, "robot_walk.map.json"),
-        root_motion="full",
-        motion_up_axis="auto",
+    # The main job with its own defaults, as `usdrig ROBOT WALK OUT --mapping-out M` runs it.
+    job = main_job_parser().parse_args(
+        [str(robot), str(walk), out, "--mapping-out", os.path.join(folder, "robot_walk.map.json")]
     )
     code = run_main_job(job, con)
     print(out)
@@ -483,9 +476,8 @@ def run_main_job(args: argparse.Namespace, con: Console) -> int:
         f"{res.mapping.n_mapped} mapped, {frames} frames at {an.retargeted.animation.fps:g} fps, "
         f"{len(res.warnings)} warnings"
     )
-    if con.quiet:
-        return 0
-    print(f"usdrig: {summary}", file=sys.stderr, flush=True)
+    if not con.quiet:
+        print(f"usdrig: {summary}", file=sys.stderr, flush=True)
     return 0
 
 
