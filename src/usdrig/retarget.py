@@ -47,7 +47,7 @@ from scipy.spatial.transform import Rotation
 from usdrig import tolerances
 from usdrig.mapping import JointMapping, MapTree, children_lists
 from usdrig.motion import Motion, rest_world_positions, world_matrices
-from usdrig.motion_align import MotionFrame, frames_positions, joint_side, reference_positions
+from usdrig.motion_align import MotionFrame, frames_positions, joint_side
 from usdrig.rig import Rig
 from usdrig.rig_stage import RigAnimation, rest_translations
 
@@ -180,24 +180,25 @@ def motion_subtree(motion: Motion, hips: int | None = None) -> np.ndarray:
 def motion_map_tree(motion: Motion, frame: MotionFrame, joints: np.ndarray) -> MapTree:
     """The clip's skeleton (the joints *joints*) as a :class:`MapTree`."""
     sk = motion.skeleton
-    pos = reference_positions(motion, frame)[joints]
-    ends = _reference_end_sites(motion, frame)
+    all_pos, ends = _reference_pose(motion, frame)
     # A frame of the clip may face elsewhere than its reference pose: turn the
     # pose about the up axis so that its own left side is on +X.
-    turn = _face_left_to_x(pos, tuple(sk.names[j] for j in joints.tolist()))
-    pos, ends = pos @ turn.T, ends @ turn.T
+    turn = _face_left_to_x(all_pos[joints], tuple(sk.names[j] for j in joints.tolist()))
+    all_pos, ends = all_pos @ turn.T, ends @ turn.T
+    pos = all_pos[joints]
     index = -np.ones(sk.n_joints, np.int64)
     index[joints] = np.arange(len(joints))
     parents = np.array([index[p] if p >= 0 else -1 for p in sk.parents[joints]], np.int64)
     # Bone length share: each joint's bones to its children and end sites.
-    all_pos = reference_positions(motion, frame) @ turn.T
     length = np.zeros(sk.n_joints)
-    for j, p in enumerate(sk.parents.tolist()):
-        if p >= 0:
-            length[p] += float(np.linalg.norm(all_pos[j] - all_pos[p]))
-    if sk.end_site_parents.size:
-        for e, p in enumerate(sk.end_site_parents.tolist()):
-            length[p] += float(np.linalg.norm(ends[e] - all_pos[p]))
+    child = np.flatnonzero(sk.parents >= 0)
+    np.add.at(
+        length,
+        sk.parents[child],
+        np.linalg.norm(all_pos[child] - all_pos[sk.parents[child]], axis=1),
+    )
+    ep = sk.end_site_parents
+    np.add.at(length, ep, np.linalg.norm(ends - all_pos[ep], axis=1))
     share = length[joints]
     share = share / share.sum() if share.sum() > 0 else np.full(len(joints), 1.0 / len(joints))
     lo, hi = pos.min(axis=0), pos.max(axis=0)
@@ -243,14 +244,15 @@ def _face_left_to_x(pos: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
     return np.array([[c, 0.0, s_], [0.0, 1.0, 0.0], [-s_, 0.0, c]])
 
 
-def _reference_end_sites(motion: Motion, frame: MotionFrame) -> np.ndarray:
-    """(E, 3) end sites of the reference pose, canonical frame."""
+def _reference_pose(motion: Motion, frame: MotionFrame) -> tuple[np.ndarray, np.ndarray]:
+    """Joints (J, 3) and end sites (E, 3) of the reference pose, canonical frame."""
     j = motion.skeleton.n_joints
     if frame.reference_frame < 0 or motion.n_frames == 0:
-        ends = rest_world_positions(motion.skeleton, end_sites=True)[j:]
+        both = rest_world_positions(motion.skeleton, end_sites=True)
     else:
-        ends = frames_positions(motion, np.array([frame.reference_frame]))[0, j:]
-    return ends @ frame.rotation.T
+        both = frames_positions(motion, np.array([frame.reference_frame]))[0]
+    both = both @ frame.rotation.T
+    return both[:j], both[j:]
 
 
 def _min_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -346,8 +348,7 @@ def retarget(
     we = wm[:, ep]  # (F, E, 4, 4): index first, so the end-site axis stays second
     ends = we[..., :3, 3] + (we[..., :3, :3] @ sk.end_site_offsets[:, :, None])[..., 0]
     ends = np.ascontiguousarray((ends @ a.T).transpose(1, 0, 2))  # (E, F, 3)
-    ref_pos = reference_positions(motion, frame)
-    ref_ends = _reference_end_sites(motion, frame)
+    ref_pos, ref_ends = _reference_pose(motion, frame)
     if frame.reference_frame < 0 or f == 0:
         ref_rot = np.tile(a, (sk.n_joints, 1, 1))
     else:
