@@ -286,11 +286,11 @@ def map_skeletons(
             if rig.tips is not None and motion.tips is not None:
                 # Ours: where the limbs end (a foot on the ground, a hand at the side).
                 q += a1 * float(np.linalg.norm(rig.tips[rb[-1]] - motion.tips[mb[-1]]))
-                # Ours: a limb that ends on one side never maps to one that ends on
-                # the other or on the mirror plane, and a branch ending on the plane
-                # (a head, a tail, a mech's cockpit) to one ending on a side (in any
-                # pose a walking clip's feet may cross in depth, so distance alone
-                # can pair a right foot with a left one).
+                # Ours: a whole height of distance for pairing a limb that ends on
+                # one side with one that ends on the other side or on the mirror
+                # plane (a head, a tail, a mech's cockpit); in a walking pose the
+                # feet may cross in depth, so distance alone can pair a right foot
+                # with a left one.
                 if r_side[rb[-1]] != m_side[mb[-1]]:
                     q += a1 * tolerances.MAPPING_SIDE_PENALTY
             if q < choice[0] - 1e-12:

@@ -592,10 +592,9 @@ def matrix_to_quaternion(m: np.ndarray) -> np.ndarray:
         a = m[small]
         qs = q[small]
         big = np.argmax(qs[:, :3], axis=1)
-        pair = {(0, 1): (0, 1), (0, 2): (0, 2), (1, 2): (1, 2)}
         signs = np.ones((a.shape[0], 3))
-        for (u, v), (r, c) in pair.items():
-            prod = np.sign(a[:, r, c] + a[:, c, r])  # sign of q_u * q_v
+        for u, v in ((0, 1), (0, 2), (1, 2)):
+            prod = np.sign(a[:, u, v] + a[:, v, u])  # sign of q_u * q_v
             signs[:, v] = np.where(big == u, prod, signs[:, v])
             signs[:, u] = np.where(big == v, prod, signs[:, u])
         sx[small], sy[small], sz[small] = signs[:, 0], signs[:, 1], signs[:, 2]
