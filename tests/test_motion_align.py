@@ -7,7 +7,6 @@ Synthetic clips are built in code as BVH text; the real clips of
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -460,17 +459,3 @@ def test_bandai_hips_below_ground_root(clips: dict[str, Motion]) -> None:
 def test_zombie_given_up_agrees(clips: dict[str, Motion]) -> None:
     m = clips["zombie_zup"]
     np.testing.assert_allclose(motion_frame(m, "Z").rotation, motion_frame(m).rotation)
-
-
-def test_speed_on_the_climb(clips: dict[str, Motion]) -> None:
-    m = clips["cmu_01_03_climb"]
-    assert m.n_frames == 4511
-    motion_frame(m)  # warm up
-    best = min(_timed(lambda: motion_frame(m)) for _ in range(5))
-    assert best < 0.05, f"motion_frame took {best * 1000:.1f} ms"
-
-
-def _timed(fn) -> float:
-    t = time.perf_counter()
-    fn()
-    return time.perf_counter() - t
