@@ -45,7 +45,7 @@ def test_main_job_writes_an_animated_rig(inputs, tmp_path: Path) -> None:
     # Progress on stderr, then the summary.
     last = res.stderr.strip().splitlines()[-1]
     assert last.startswith(f"usdrig: wrote {out}: 25 components, 23 joints, ")
-    assert "mapped, 60 frames at 30 fps, 0 warnings" in last
+    assert "mapped, 0 held back by joint limits, 60 frames at 30 fps, 0 warnings" in last
     stage = Usd.Stage.Open(str(out))
     assert stage.GetTimeCodesPerSecond() == pytest.approx(30.0, rel=1e-6)
     assert stage.GetFramesPerSecond() == stage.GetTimeCodesPerSecond()

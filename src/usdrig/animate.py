@@ -159,6 +159,7 @@ def animate(
     *,
     motion_up_axis: str = "auto",
     root_motion: str = "full",
+    joint_limits: str = "geometry",
     mapping_file: str | os.PathLike[str] | None = None,
 ) -> Animated:
     """Map *motion* onto the rig of *details* and retarget it.
@@ -186,7 +187,7 @@ def animate(
     hips = motion_map_tree(motion, frame, joints).positions[0]
     root = mapping_root(details.rig, areas, as_rigged.positions, hips)
     rig = reroot(details.rig, root, areas, centroids)
-    rf = rig_frame(rig, centroids, areas)
+    rf = rig_frame(rig, centroids, areas, details.samples, details.graph.epsilon_abs)
     target = rig_map_tree(rig, rf)
     low_of_joint, low_parents = low_resolution_tree(rig, details.low.labels)
     comps = [np.flatnonzero(rig.component_joint == j) for j in range(rig.n_joints)]
@@ -220,6 +221,15 @@ def animate(
         warnings.extend(f"{os.fspath(mapping_file)}: {n}" for n in mapping.notes)
     t["mapping"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    result = retarget(rig, rf, motion, frame, mapping, joints, root_motion=root_motion)
+    result = retarget(
+        rig,
+        rf,
+        motion,
+        frame,
+        mapping,
+        joints,
+        root_motion=root_motion,
+        joint_limits=joint_limits,
+    )
     t["retarget"] = time.perf_counter() - t0
     return Animated(rig, mapping, frame, rf, result, joints, mapping_pose, tuple(warnings), t)

@@ -56,7 +56,7 @@ from usdrig.errors import InputError, OutputError, UsdrigError
 from usdrig.io import load_motion, load_scene
 from usdrig.io.usd import USD_EXTENSIONS, read_usd
 from usdrig.mapping import JointMapping, mapping_to_json
-from usdrig.retarget import ROOT_MOTION_MODES
+from usdrig.retarget import JOINT_LIMIT_MODES, ROOT_MOTION_MODES
 from usdrig.rig import Rig
 from usdrig.rig_stage import rig_to_stage
 from usdrig.rigging import RigOptions, RigResult, rig_model
@@ -75,6 +75,9 @@ class Options:
     root_name: str = ""  # SkelRoot name of a standalone rig; "" derives it from the file
     motion_up_axis: str = "auto"  # the clip's up axis: "auto" (detected), "Y" or "Z"
     root_motion: str = "full"  # "full", "in-place" or "none" (usdrig.retarget)
+    # "geometry": a joint turns only as far as its parts stay attached to its
+    # parent's (usdrig.attachment); "none": the clip's turns as they are.
+    joint_limits: str = "geometry"
     rig: RigOptions = field(default_factory=RigOptions)  # everything else of the method
 
     def __post_init__(self) -> None:
@@ -85,6 +88,10 @@ class Options:
         if self.root_motion not in ROOT_MOTION_MODES:
             raise ValueError(
                 f"root_motion must be one of {ROOT_MOTION_MODES}, got {self.root_motion!r}"
+            )
+        if self.joint_limits not in JOINT_LIMIT_MODES:
+            raise ValueError(
+                f"joint_limits must be one of {JOINT_LIMIT_MODES}, got {self.joint_limits!r}"
             )
 
     def rig_options(self) -> RigOptions:
@@ -247,6 +254,7 @@ def rig(
             clip,
             motion_up_axis=opts.motion_up_axis,
             root_motion=opts.root_motion,
+            joint_limits=opts.joint_limits,
             mapping_file=mapping,
         )
         timings.update(animated.timings)

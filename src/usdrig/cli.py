@@ -436,6 +436,13 @@ def main_job_parser() -> argparse.ArgumentParser:
         default="auto",
         help="up axis of the clip (default auto: detected from the skeleton, Y if unsure)",
     )
+    p.add_argument(
+        "--joint-limits",
+        choices=("geometry", "none"),
+        default="geometry",
+        help="geometry: a joint turns only as far as its parts stay attached to its "
+        "parent's (default); none: every joint turns as the clip says",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.add_argument("--debug", action="store_true", help="show a traceback on unexpected errors")
     return p
@@ -454,6 +461,7 @@ def run_main_job(args: argparse.Namespace, con: Console) -> int:
             epsilon=args.epsilon,
             motion_up_axis=args.motion_up_axis,
             root_motion=args.root_motion,
+            joint_limits=args.joint_limits,
         ),
         mapping=args.mapping,
         mapping_output=args.mapping_out,
@@ -473,7 +481,8 @@ def run_main_job(args: argparse.Namespace, con: Console) -> int:
     frames = an.retargeted.animation.n_frames
     summary = (
         f"wrote {args.out}: {info['components']} components, {res.rig.n_joints} joints, "
-        f"{res.mapping.n_mapped} mapped, {frames} frames at {an.retargeted.animation.fps:g} fps, "
+        f"{res.mapping.n_mapped} mapped, {an.retargeted.limited_joints} held back by joint "
+        f"limits, {frames} frames at {an.retargeted.animation.fps:g} fps, "
         f"{len(res.warnings)} warnings"
     )
     if not con.quiet:

@@ -45,13 +45,17 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from usdrig import tolerances
+from usdrig.attachment import MeetingPairs, limit_rotations, meeting_pairs
 from usdrig.mapping import JointMapping, MapTree, children_lists
 from usdrig.motion import Motion, rest_world_positions, world_matrices
 from usdrig.motion_align import MotionFrame, frames_positions, joint_side
 from usdrig.rig import Rig
 from usdrig.rig_stage import RigAnimation, rest_translations
+from usdrig.rotations import axis_angle_matrices, matrix_to_quaternion
+from usdrig.sampling import Samples
 
 ROOT_MOTION_MODES = ("full", "in-place", "none")
+JOINT_LIMIT_MODES = ("geometry", "none")
 # Wahba's problem is regularised towards "no correction" with this weight per
 # bone vector, so that two nearly parallel vectors (a hip's two legs) do not
 # leave the twist about them to noise.
@@ -79,15 +83,27 @@ class RigFrame:
     # Each joint's support points (canonical, rest): its vertices extreme along
     # 26 directions, enough to find the lowest point of the posed model.
     support: tuple[np.ndarray, ...] = ()
+    # Each joint's meeting pairs with its parent (canonical, rest; None: nothing
+    # to hold): its turns are limited so that they hold (usdrig.attachment).
+    meeting: tuple[MeetingPairs | None, ...] = ()
 
 
-def rig_frame(rig: Rig, centroids: np.ndarray, areas: np.ndarray) -> RigFrame:
+def rig_frame(
+    rig: Rig,
+    centroids: np.ndarray,
+    areas: np.ndarray,
+    samples: Samples | None = None,
+    contact: float = 0.0,
+) -> RigFrame:
     """The rig in canonical coordinates.
 
     Parameters
     ----------
     centroids : (C, 3) component centroids, model space
     areas : (C,) component surface areas
+    samples : the surface samples; with them, each joint's meeting pairs with
+        its parent (joint limits), pairs within *contact* (model units) of the
+        closest one
     """
     m = model_to_canonical(rig.model.scene.up_axis)
     pts = rig.model.scene.points[np.unique(rig.model.scene.triangles)] @ m.T
@@ -109,6 +125,15 @@ def rig_frame(rig: Rig, centroids: np.ndarray, areas: np.ndarray) -> RigFrame:
             continue
         pick = np.unique(np.argmax(mine @ _DIRECTIONS.T, axis=0))
         support.append(mine[pick])
+    meeting: tuple[MeetingPairs | None, ...] = ()
+    if samples is not None:
+        meeting = meeting_pairs(
+            samples.points @ m.T,
+            rig.component_joint[samples.component],
+            rig.joint_parents,
+            contact,
+            tolerances.ATTACHMENT_REACH * height,
+        )
     return RigFrame(
         to_canonical=m,
         pivots=rig.joint_positions @ m.T,
@@ -118,6 +143,7 @@ def rig_frame(rig: Rig, centroids: np.ndarray, areas: np.ndarray) -> RigFrame:
         ground=float(lo[1]),
         centre=np.array([(lo[0] + hi[0]) / 2, 0.0, (lo[2] + hi[2]) / 2]),
         support=tuple(support),
+        meeting=meeting,
     )
 
 
@@ -259,13 +285,12 @@ def _min_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(F, 3, 3) smallest rotations turning unit vectors a (F, 3) onto b (F, 3)."""
     v = np.cross(a, b)
     c = np.einsum("fi,fi->f", a, b)
-    s = np.linalg.norm(v, axis=1)
+    s = np.sqrt(np.einsum("fi,fi->f", v, v))
     out = np.tile(np.eye(3), (a.shape[0], 1, 1))
     ok = s > 1e-9
     if ok.any():
         axis = v[ok] / s[ok, None]
-        ang = np.arctan2(s[ok], c[ok])
-        out[ok] = Rotation.from_rotvec(axis * ang[:, None]).as_matrix()
+        out[ok] = axis_angle_matrices(axis, np.arctan2(s[ok], c[ok]))
     opposite = (~ok) & (c < 0)
     if opposite.any():
         # 180 degrees about any axis perpendicular to a.
@@ -283,8 +308,8 @@ def _align(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     One vector: the smallest rotation. Several: Wahba's problem (SVD) with a
     weak prior towards the identity.
     """
-    a = src / np.maximum(np.linalg.norm(src, axis=2, keepdims=True), 1e-12)
-    b = dst / np.maximum(np.linalg.norm(dst, axis=2, keepdims=True), 1e-12)
+    a = src / np.maximum(np.sqrt(np.einsum("fni,fni->fn", src, src)), 1e-12)[..., None]
+    b = dst / np.maximum(np.sqrt(np.einsum("fni,fni->fn", dst, dst)), 1e-12)[..., None]
     n = a.shape[1]
     if n == 1:
         return _min_rotation(a[:, 0], b[:, 0])
@@ -302,6 +327,13 @@ class RetargetResult:
     world_rotations: np.ndarray  # (F, K, 3, 3) canonical
     world_positions: np.ndarray  # (F, K, 3) canonical joint pivots
     scale: float  # target units per clip unit (hip-height ratio)
+    # (F, K) fraction of each joint's turn (its angle) the joint limits kept; 1: all
+    kept: np.ndarray | None = None
+
+    @property
+    def limited_joints(self) -> int:
+        """How many joints the joint limits held back at some frame (by more than 1 %)."""
+        return 0 if self.kept is None else int((self.kept.min(axis=0) < 0.99).sum())
 
 
 def retarget(
@@ -313,6 +345,7 @@ def retarget(
     motion_joints: np.ndarray,
     *,
     root_motion: str = "full",
+    joint_limits: str = "geometry",
 ) -> RetargetResult:
     """Drive the rig's joints with the clip through *mapping*.
 
@@ -335,6 +368,9 @@ def retarget(
     """
     if root_motion not in ROOT_MOTION_MODES:
         raise ValueError(f"root_motion must be one of {ROOT_MOTION_MODES}, got {root_motion!r}")
+    if joint_limits not in JOINT_LIMIT_MODES:
+        raise ValueError(f"joint_limits must be one of {JOINT_LIMIT_MODES}, got {joint_limits!r}")
+    limits = joint_limits == "geometry" and len(rig_frame_.meeting) == rig.n_joints
     f = motion.n_frames
     k = rig.n_joints
     a = frame.rotation
@@ -364,6 +400,10 @@ def retarget(
     # driven by the clip's root, or the rig's root.
     scale = _hip_scale(rig_frame_, ref_pos, frame.ground, frame.height, src, sk)
     root_src = int(src[0]) if src[0] >= 0 else int(motion_joints[0])
+    hold = tolerances.ATTACHMENT_TOLERANCE * rig_frame_.height
+    kept = np.ones((k, f))
+    # Joint limits are solved 30 times a second and interpolated between.
+    stride = max(1, round(motion.fps / 30.0))
     for t in range(k):
         p = int(rig.joint_parents[t])
         s = int(src[t])
@@ -399,6 +439,13 @@ def retarget(
                 guess = delta @ c
                 moved = np.swapaxes(guess @ v.T, 1, 2)  # (F, n, 3)
                 w_rot[t] = _align(moved, u_now) @ guess
+            if p >= 0 and limits and rig_frame_.meeting[t] is not None:
+                # Joint limits from geometry: the turn relative to the parent,
+                # scaled down until the parts still meet.
+                w_rot[t], frac = limit_rotations(
+                    w_rot[p], w_rot[t], piv[t], rig_frame_.meeting[t], hold, stride=stride
+                )
+                kept[t] = frac
         if p < 0:
             disp = _root_travel(pos, ends, root_src, ref_pos, frame.ground) * scale
             if root_motion == "in-place":
@@ -415,7 +462,13 @@ def retarget(
         # the clip's neither float the model nor sink it.
         w_pos[:, :, 1] += _ground_correction(rig_frame_, w_rot, w_pos, pos, ends, scale)[None]
     anim = _to_local(rig, rig_frame_.to_canonical, w_rot, w_pos, motion.fps, mapping)
-    return RetargetResult(anim, np.moveaxis(w_rot, 0, 1), np.moveaxis(w_pos, 0, 1), scale)
+    return RetargetResult(
+        anim,
+        np.moveaxis(w_rot, 0, 1),
+        np.moveaxis(w_pos, 0, 1),
+        scale,
+        np.ascontiguousarray(kept.T),
+    )
 
 
 def _ground_correction(
@@ -567,44 +620,6 @@ def _bone_vectors(
     return v[None], u_ref[None], u_now[:, None]
 
 
-def matrix_to_quaternion(m: np.ndarray) -> np.ndarray:
-    """(N, 4) unit quaternions (x, y, z, w) of rotation matrices m (N, 3, 3), w >= 0.
-
-    Branch-free: each component's magnitude from the diagonal, its sign from
-    the off-diagonal differences (exact for rotation matrices, which is all
-    the retargeting makes). Measured 0.07 s against scipy's
-    ``Rotation.from_matrix`` 0.28 s on 320,000 matrices (4511 frames x 71
-    joints); scipy also re-orthonormalises, which is not needed here.
-    """
-    m00, m11, m22 = m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]
-    q = np.empty((m.shape[0], 4))
-    q[:, 3] = 0.5 * np.sqrt(np.maximum(1.0 + m00 + m11 + m22, 0.0))
-    q[:, 0] = 0.5 * np.sqrt(np.maximum(1.0 + m00 - m11 - m22, 0.0))
-    q[:, 1] = 0.5 * np.sqrt(np.maximum(1.0 - m00 + m11 - m22, 0.0))
-    q[:, 2] = 0.5 * np.sqrt(np.maximum(1.0 - m00 - m11 + m22, 0.0))
-    # Signs relative to w >= 0; when w is ~0 the largest of x, y, z sets them.
-    sx = np.sign(m[:, 2, 1] - m[:, 1, 2])
-    sy = np.sign(m[:, 0, 2] - m[:, 2, 0])
-    sz = np.sign(m[:, 1, 0] - m[:, 0, 1])
-    small = q[:, 3] < 1e-6
-    if small.any():
-        # w ~ 0 (half-turns): signs from the symmetric parts, relative to the largest.
-        a = m[small]
-        qs = q[small]
-        big = np.argmax(qs[:, :3], axis=1)
-        signs = np.ones((a.shape[0], 3))
-        for u, v in ((0, 1), (0, 2), (1, 2)):
-            prod = np.sign(a[:, u, v] + a[:, v, u])  # sign of q_u * q_v
-            signs[:, v] = np.where(big == u, prod, signs[:, v])
-            signs[:, u] = np.where(big == v, prod, signs[:, u])
-        sx[small], sy[small], sz[small] = signs[:, 0], signs[:, 1], signs[:, 2]
-    q[:, 0] *= np.where(sx == 0, 1.0, sx)
-    q[:, 1] *= np.where(sy == 0, 1.0, sy)
-    q[:, 2] *= np.where(sz == 0, 1.0, sz)
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    return q
-
-
 def _to_local(
     rig: Rig,
     m: np.ndarray,
@@ -620,13 +635,18 @@ def _to_local(
     identity = np.array_equal(m, np.eye(3))
     r_model = w_rot if identity else m.T @ w_rot @ m
     p_model = w_pos if identity else w_pos @ m
-    local = np.empty_like(r_model)
     par = rig.joint_parents
-    child = np.flatnonzero(par >= 0)
+    # Joints without a source turn with their parent: their local rotation is the
+    # identity, exactly (most of a detailed rig's joints: 47 of BrainStem's 71).
+    turns = np.flatnonzero((par < 0) | (mapping.source >= 0))
+    child = turns[par[turns] >= 0]
+    local = np.empty((k, f, 3, 3))
     local[0] = r_model[0]
     local[child] = np.swapaxes(r_model[par[child]], -1, -2) @ r_model[child]
-    quat = matrix_to_quaternion(local.reshape(-1, 3, 3)).reshape(k, f, 4).transpose(1, 0, 2)
-    quat = np.ascontiguousarray(quat)
+    q_joint = np.zeros((k, f, 4))
+    q_joint[..., 3] = 1.0
+    q_joint[turns] = matrix_to_quaternion(local[turns].reshape(-1, 3, 3)).reshape(-1, f, 4)
+    quat = np.ascontiguousarray(q_joint.transpose(1, 0, 2))
     # Same hemisphere frame to frame, so interpolation between samples is short.
     if f > 1:
         flips = np.einsum("fki,fki->fk", quat[1:], quat[:-1]) < 0

@@ -105,3 +105,17 @@ MAPPING_POSES: int = 5
 # most this fraction of the host's area, collapses into the host (tufts of hair
 # on a head; usdrig.clustering.Criteria.satellite).
 SATELLITE_RATIO: float = 0.1
+
+# Joint limits from geometry (usdrig.attachment; retargeting). A joint's turn
+# relative to its parent is scaled down until the third of the pairs of
+# samples where its parts meet the parent's that open least (quantile 0.35)
+# open by at most ATTACHMENT_TOLERANCE of the model's height. At most
+# ATTACHMENT_PAIRS pairs per joint; parts farther than ATTACHMENT_REACH of the
+# height from their parent's hold nothing. Measured on the seven characters
+# with the CMU walk and the Bandai kick (docs/mapping.md): quantile 0.1 left
+# Kenney mini's walk at p95 dislocation 7.6 %, 0.2 at 3.6 %, 0.35 at 2.0 %;
+# 0.5 held back George's and Leela's limbs further for little gain.
+ATTACHMENT_TOLERANCE: float = 0.01
+ATTACHMENT_QUANTILE: float = 0.35
+ATTACHMENT_PAIRS: int = 24
+ATTACHMENT_REACH: float = 0.1
