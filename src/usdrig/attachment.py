@@ -194,10 +194,12 @@ def limit_rotations(
     )  # the need-th largest
     if step > 1:
         allowed = np.interp(np.arange(f), sampled, allowed)
-        frac = np.minimum(1.0, allowed / np.maximum(theta, 1e-300))
+        rows = np.arange(f)
     else:
-        frac = np.ones(f)
-        frac[sampled] = np.minimum(1.0, allowed / np.maximum(theta[sampled], 1e-300))
+        rows = sampled
+    frac = np.ones(f)
+    over = rows[theta[rows] > allowed]
+    frac[over] = allowed[over if step > 1 else np.searchsorted(sampled, over)] / theta[over]
     lim = np.flatnonzero(frac < 1.0)
     keep[lim] = frac[lim]
     out = child.copy()
