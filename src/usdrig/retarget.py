@@ -24,7 +24,9 @@ Rest alignment and correction apply to limb joints (a side in the clip
 joint's name, or off its mirror plane); trunk joints (hips, spine, neck,
 head) take the clip joint's rotation change alone, R_t(f) = D_s(f), keeping
 the model's own upright posture. Joints without a source keep their rest
-orientation relative to their parent.
+orientation relative to their parent. With ``joint_limits="geometry"`` (the
+default) a driven joint's turn relative to its parent is then scaled down
+until its parts still meet the parent's (:mod:`usdrig.attachment`).
 Every non-root joint stays at its rest offset from its parent (rigid parts do
 not stretch), so children stay attached where their parts meet the parent's.
 The root's translation is the travel of its source joint (horizontally since
