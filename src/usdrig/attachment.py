@@ -29,7 +29,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from usdrig import tolerances
-from usdrig.rotations import axis_angle_matrices, matrix_to_quaternion
+from usdrig.rotations import axis_angle_matrices, matrix_to_quaternion, mul33
 
 __all__ = ["MeetingPairs", "limit_rotations", "meeting_pairs", "opening"]
 
@@ -153,7 +153,7 @@ def limit_rotations(
     # whatever their axis, and are told apart by their trace alone.
     lever = np.sqrt(np.einsum("ni,ni->n", a, a))
     safe = np.sort(2.0 * np.arcsin(np.minimum(1.0, tolerance / np.maximum(2.0 * lever, 1e-300))))
-    turns = np.swapaxes(parent, 1, 2) @ child
+    turns = mul33(parent, child, transpose_a=True)
     trace = turns[:, 0, 0] + turns[:, 1, 1] + turns[:, 2, 2]
     step = max(1, int(stride))
     sampled = np.arange(0, f + step - 1, step)
@@ -166,8 +166,8 @@ def limit_rotations(
     outer = np.ascontiguousarray((b[:, :, None] * a[:, None, :]).reshape(n, 9).T)
     norms = 0.5 * (np.einsum("ni,ni->n", a, a) + np.einsum("ni,ni->n", b, b) - reach)
     turn = turns[maybe]
-    held = (turn.reshape(-1, 9) @ outer >= norms).astype(np.float32)
-    fails = held @ np.ones(n, np.float32) < need
+    held = turn.reshape(-1, 9) @ outer >= norms
+    fails = held.sum(axis=1) < need
     bad = maybe[fails]
     if bad.size == 0:
         return child, keep
@@ -203,9 +203,29 @@ def limit_rotations(
     lim = np.flatnonzero(frac < 1.0)
     keep[lim] = frac[lim]
     out = child.copy()
-    turned = axis_angle_matrices(_axes(turns[lim]), theta[lim] * frac[lim])
-    out[lim] = parent[lim] @ turned
+    out[lim] = mul33(parent[lim], _scaled(turns[lim], theta[lim], frac[lim]))
     return out, keep
+
+
+def _scaled(turns: np.ndarray, theta: np.ndarray, frac: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) rotations by frac * theta about the axes of *turns* (angles theta).
+
+    With K the unit axis's cross-product matrix, R = I + sin(t) K + (1 - cos(t)) K^2,
+    so K sin(t) = (R - R^T) / 2 and K^2 (1 - cos(t)) = (R + R^T) / 2 - I: the
+    scaled turn is I + (sin(ft) / sin(t)) (R - R^T) / 2 + ((1 - cos(ft)) / (1 - cos(t)))
+    ((R + R^T) / 2 - I), no axis needed. Within 0.1 rad of a half turn sin(t) is too
+    small for that; those take their axis from the quaternion.
+    """
+    rt = np.swapaxes(turns, 1, 2)
+    ang = theta * frac
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ks = (np.sin(ang) / np.sin(theta))[:, None, None]
+        kk = ((1.0 - np.cos(ang)) / (1.0 - np.cos(theta)))[:, None, None]
+    out = ks * (0.5 * (turns - rt)) + kk * (0.5 * (turns + rt) - np.eye(3)) + np.eye(3)
+    near = np.flatnonzero(theta > np.pi - 0.1)
+    if near.size:
+        out[near] = axis_angle_matrices(_axes(turns[near]), ang[near])
+    return out
 
 
 def _axes(turns: np.ndarray) -> np.ndarray:

@@ -53,7 +53,7 @@ from usdrig.motion import Motion, rest_world_positions, world_matrices
 from usdrig.motion_align import MotionFrame, frames_positions, joint_side
 from usdrig.rig import Rig
 from usdrig.rig_stage import RigAnimation, rest_translations
-from usdrig.rotations import axis_angle_matrices, matrix_to_quaternion
+from usdrig.rotations import axis_angle_matrices, matrix_to_quaternion, mul33
 from usdrig.sampling import Samples
 
 ROOT_MOTION_MODES = ("full", "in-place", "none")
@@ -320,7 +320,7 @@ def _align(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     d = np.sign(np.linalg.det(u @ vt))
     fix = np.ones((a.shape[0], 3))
     fix[:, 2] = d
-    return (u * fix[:, None, :]) @ vt
+    return mul33(u * fix[:, None, :], vt)
 
 
 @dataclass(frozen=True)
@@ -418,7 +418,7 @@ def retarget(
             start = s
             if limb[s]:
                 start = _span_start(s, int(src[p]) if p >= 0 else -1, sk.parents, limb)
-            delta = rot[start] @ ref_rot[start].T
+            delta = mul33(rot[start], ref_rot[start].T)
             v, u_ref, u_now = _bone_vectors(
                 t,
                 start,
@@ -438,9 +438,9 @@ def retarget(
                 w_rot[t] = delta
             else:
                 c = _align(v[None], u_ref[None])[0]
-                guess = delta @ c
+                guess = mul33(delta, c)
                 moved = np.swapaxes(guess @ v.T, 1, 2)  # (F, n, 3)
-                w_rot[t] = _align(moved, u_now) @ guess
+                w_rot[t] = mul33(_align(moved, u_now), guess)
             if p >= 0 and limits and rig_frame_.meeting[t] is not None:
                 # Joint limits from geometry: the turn relative to the parent,
                 # scaled down until the parts still meet.
@@ -644,7 +644,8 @@ def _to_local(
     child = turns[par[turns] >= 0]
     local = np.empty((k, f, 3, 3))
     local[0] = r_model[0]
-    local[child] = np.swapaxes(r_model[par[child]], -1, -2) @ r_model[child]
+    for t in child.tolist():  # one joint at a time: stacked 3 x 3 products (mul33)
+        local[t] = mul33(r_model[par[t]], r_model[t], transpose_a=True)
     q_joint = np.zeros((k, f, 4))
     q_joint[..., 3] = 1.0
     q_joint[turns] = matrix_to_quaternion(local[turns].reshape(-1, 3, 3)).reshape(-1, f, 4)

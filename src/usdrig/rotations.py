@@ -61,3 +61,24 @@ def axis_angle_matrices(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     m[:, 2, 1] = t * y * z + s * x
     m[:, 2, 2] = c + t * z * z
     return m
+
+
+def mul33(a: np.ndarray, b: np.ndarray, transpose_a: bool = False) -> np.ndarray:
+    """Stacks of 3 x 3 products ``a @ b`` (or ``a^T @ b``), written out element by element.
+
+    Broadcasts like ``@``. Measured on 4511 matrices: 0.38 ms, against 0.33 ms
+    (numpy 2.4) and 0.90 ms (numpy 1.26, which the Blender test pins) for
+    ``a @ b``; numpy 1.26's stacked matmul made retargeting twice as slow.
+    """
+    if transpose_a:
+        a = np.swapaxes(a, -1, -2)
+    shape = np.broadcast_shapes(a.shape, b.shape)
+    c = np.empty(shape, dtype=np.result_type(a, b))
+    for i in range(3):
+        for j in range(3):
+            c[..., i, j] = (
+                a[..., i, 0] * b[..., 0, j]
+                + a[..., i, 1] * b[..., 1, j]
+                + a[..., i, 2] * b[..., 2, j]
+            )
+    return c
