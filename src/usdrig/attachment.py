@@ -1,8 +1,8 @@
 """How far a joint can turn before its parts come apart from its parent's.
 
 A rigid multi-part model can only bend where its parts meet in a way that
-allows it: a disk pressed against a flat side turns freely about its centre,
-but a cuff around a leg, a shoe over an ankle or a toy's arm sunk into its
+allows it: a part hinged where it touches its parent swings freely about that
+hinge, but a cuff around a leg, a shoe over an ankle or a toy's arm sunk into its
 torso opens at the rim as soon as it swings. Retargeting a human clip onto
 such a toy asks for swings of 60 to 130 degrees there (the Kenney mini's
 T-pose arms hung down by a walk, its cuffs turned like toes).
@@ -15,10 +15,11 @@ joint about its pivot p moves a child sample c to ``p + R (c - p)``; the pair
 that open least (the ``ATTACHMENT_QUANTILE`` quantile) open by at most
 ``ATTACHMENT_TOLERANCE`` of the model's height: a hinge on the contact keeps
 the pairs on its axis closed, a swing about a point away from every contact
-opens them all.
+opens them all. A part sliding over its parent (a twist about a sleeve's axis)
+opens its pairs too: the pairs are material points, as in ``rigeval.py``.
 
 :func:`limit_rotations` scales each frame's turn (its rotation angle, the axis
-kept) down to the largest fraction in [0, 1] that holds, by bisection.
+kept) down to the largest fraction in [0, 1] that holds, in closed form.
 """
 
 from __future__ import annotations
@@ -216,12 +217,14 @@ def _scaled(turns: np.ndarray, theta: np.ndarray, frac: np.ndarray) -> np.ndarra
     ((R + R^T) / 2 - I), no axis needed. Within 0.1 rad of a half turn sin(t) is too
     small for that; those take their axis from the quaternion.
     """
-    rt = np.swapaxes(turns, 1, 2)
     ang = theta * frac
     with np.errstate(divide="ignore", invalid="ignore"):
-        ks = (np.sin(ang) / np.sin(theta))[:, None, None]
-        kk = ((1.0 - np.cos(ang)) / (1.0 - np.cos(theta)))[:, None, None]
-    out = ks * (0.5 * (turns - rt)) + kk * (0.5 * (turns + rt) - np.eye(3)) + np.eye(3)
+        ks = np.sin(ang) / np.sin(theta)
+        kk = (1.0 - np.cos(ang)) / (1.0 - np.cos(theta))
+    # = ks (R - R^T) / 2 + kk ((R + R^T) / 2 - I) + I, gathered per term.
+    out = (0.5 * (ks + kk))[:, None, None] * turns
+    out += (0.5 * (kk - ks))[:, None, None] * np.swapaxes(turns, 1, 2)
+    out[:, [0, 1, 2], [0, 1, 2]] += (1.0 - kk)[:, None]
     near = np.flatnonzero(theta > np.pi - 0.1)
     if near.size:
         out[near] = axis_angle_matrices(_axes(turns[near]), ang[near])

@@ -251,7 +251,7 @@ def local_transforms(motion: Motion) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return tuple(np.ascontiguousarray(a.transpose(2, 0, 1)) for a in (t, q, s))
 
 
-def _world_joint_major(motion: Motion) -> tuple[np.ndarray, np.ndarray]:
+def world_joint_major(motion: Motion) -> tuple[np.ndarray, np.ndarray]:
     """World linear part (J, 3, 3, F) and translation (J, 3, F) of every joint."""
     t, q, s = _local_joint_major(motion)
     lin = _quat_to_matrix(q) * s[:, None]  # R @ diag(s): scale the matrix columns
@@ -285,7 +285,7 @@ def world_matrices(motion: Motion) -> np.ndarray:
         Column-vector convention: ``world @ [x, y, z, 1]`` maps joint-local
         points to world space; translation in ``[..., :3, 3]``.
     """
-    w_lin, w_t = _world_joint_major(motion)
+    w_lin, w_t = world_joint_major(motion)
     j, f = w_t.shape[0], w_t.shape[2]
     out = np.zeros((f, j, 4, 4))
     out[..., :3, :3] = w_lin.transpose(3, 0, 1, 2)
@@ -309,7 +309,7 @@ def world_positions(motion: Motion, end_sites: bool = False) -> np.ndarray:
     (F, J, 3) or (F, J + E, 3) float64
         In file units; ``(0, J, 3)`` or ``(0, J + E, 3)`` for a clip without frames.
     """
-    w_lin, w_t = _world_joint_major(motion)
+    w_lin, w_t = world_joint_major(motion)
     if end_sites:
         sk = motion.skeleton
         p = sk.end_site_parents

@@ -49,7 +49,7 @@ from scipy.spatial.transform import Rotation
 from usdrig import tolerances
 from usdrig.attachment import MeetingPairs, limit_rotations, meeting_pairs
 from usdrig.mapping import JointMapping, MapTree, children_lists
-from usdrig.motion import Motion, rest_world_positions, world_matrices
+from usdrig.motion import Motion, rest_world_positions, world_joint_major
 from usdrig.motion_align import MotionFrame, frames_positions, joint_side
 from usdrig.rig import Rig
 from usdrig.rig_stage import RigAnimation, rest_translations
@@ -379,13 +379,14 @@ def retarget(
     src = np.where(mapping.source >= 0, motion_joints[np.maximum(mapping.source, 0)], -1)
     sk = motion.skeleton
     # Joint-major (J, F, ...) layouts: the loop below reads one joint's frames at a time.
-    wm = world_matrices(motion)  # (F, J, 4, 4), clip frame
-    rot = np.ascontiguousarray((a @ wm[..., :3, :3]).transpose(1, 0, 2, 3))  # (J, F, 3, 3)
-    pos = np.ascontiguousarray((wm[..., :3, 3] @ a.T).transpose(1, 0, 2))  # (J, F, 3)
+    # Joint-major world transforms, turned into the canonical frame by one matrix
+    # product each (tensordot: a GEMM, not a stack of 3 x 3 products).
+    w_lin, w_t = world_joint_major(motion)  # (J, 3, 3, F), (J, 3, F), clip frame
+    rot = np.ascontiguousarray(np.tensordot(a, w_lin, axes=([1], [1])).transpose(1, 3, 0, 2))
+    pos = np.ascontiguousarray(np.tensordot(a, w_t, axes=([1], [1])).transpose(1, 2, 0))
     ep = sk.end_site_parents
-    we = wm[:, ep]  # (F, E, 4, 4): index first, so the end-site axis stays second
-    ends = we[..., :3, 3] + (we[..., :3, :3] @ sk.end_site_offsets[:, :, None])[..., 0]
-    ends = np.ascontiguousarray((ends @ a.T).transpose(1, 0, 2))  # (E, F, 3)
+    e_world = w_t[ep] + np.einsum("eikf,ek->eif", w_lin[ep], sk.end_site_offsets)  # (E, 3, F)
+    ends = np.ascontiguousarray(np.tensordot(a, e_world, axes=([1], [1])).transpose(1, 2, 0))
     ref_pos, ref_ends = _reference_pose(motion, frame)
     if frame.reference_frame < 0 or f == 0:
         ref_rot = np.tile(a, (sk.n_joints, 1, 1))
