@@ -224,7 +224,7 @@ def _scaled(turns: np.ndarray, theta: np.ndarray, frac: np.ndarray) -> np.ndarra
     # = ks (R - R^T) / 2 + kk ((R + R^T) / 2 - I) + I, gathered per term.
     out = (0.5 * (ks + kk))[:, None, None] * turns
     out += (0.5 * (kk - ks))[:, None, None] * np.swapaxes(turns, 1, 2)
-    out[:, [0, 1, 2], [0, 1, 2]] += (1.0 - kk)[:, None]
+    out.reshape(-1, 9)[:, ::4] += (1.0 - kk)[:, None]  # the diagonal
     near = np.flatnonzero(theta > np.pi - 0.1)
     if near.size:
         out[near] = axis_angle_matrices(_axes(turns[near]), ang[near])
