@@ -17,7 +17,9 @@ Three parts, all in one run:
   once per target; its pieces (re-rooted rig, rig frame, clip frame, mapping,
   clip joints) are then passed to ``retarget`` as ``animate`` passes them.
   Target under 0.5 s.
-* Baselines in the same run: reading the clip (``usdrig.io.load_motion``), and
+* Baselines in the same run: the same ``retarget`` call with
+  ``joint_limits="none"`` (what the joint limits cost), reading the clip
+  (``usdrig.io.load_motion``), and
   the mapping step (``animate``'s ``timings["mapping"]``: re-rooting, canonical
   frames, and ``map_skeletons`` on every candidate clip pose) of each target.
 
@@ -156,7 +158,7 @@ def bench_retarget(name: str, details, clip, runs: int, map_runs: int) -> dict:
 
     a = animate(details, clip)  # the pieces; also the warm-up
 
-    def once():
+    def once(limits: str = "geometry"):
         return retarget(
             a.rig,
             a.rig_frame,
@@ -165,9 +167,12 @@ def bench_retarget(name: str, details, clip, runs: int, map_runs: int) -> dict:
             a.mapping,
             a.motion_joints,
             root_motion="full",
+            joint_limits=limits,
         )
 
     times, res = _timed(once, runs)
+    # Baseline in the same run: the same call without the joint limits.
+    free, _ = _timed(lambda: once("none"), runs)
     # The same call animate made: the same result (nothing cached between runs).
     same = np.array_equal(res.world_rotations, a.retargeted.world_rotations) and np.array_equal(
         res.world_positions, a.retargeted.world_positions
@@ -184,6 +189,8 @@ def bench_retarget(name: str, details, clip, runs: int, map_runs: int) -> dict:
         "joints": a.rig.n_joints,
         "mapped": a.mapping.n_mapped,
         "times": times,
+        "times_no_limits": free,
+        "limited": res.limited_joints,
         "same": bool(same),
         "mapping": mapping,
         "retarget_in_animate": inside,
@@ -285,6 +292,12 @@ def main() -> int:
             f"{t / r['frames'] * 1e6:.0f} us/frame"
         )
         print(f"    runs: {_runs(r['times'])}; same result as animate's: {r['same']}")
+        free = r["times_no_limits"]
+        print(
+            f"    joint limits held back {r['limited']} joints; without them (--joint-limits "
+            f"none), median of {len(free)}: {med(free):.3f} s ({_runs(free)}); "
+            f"ratio {t / med(free):.2f}x"
+        )
         inside = r["retarget_in_animate"]
         print(f"    retarget inside animate, median of {len(inside)}: {med(inside):.3f} s")
 
