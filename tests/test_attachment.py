@@ -234,3 +234,29 @@ def test_command_line_switches_the_limits_off(shared_data: Path, tmp_path: Path)
         check=False,
     )
     assert bad.returncode == 2 and not (tmp_path / "x.usda").exists()
+
+
+def test_mapping_file_sets_limits_per_joint(shared_data: Path, tmp_path: Path) -> None:
+    """--mapping-out lists the joints the limits held back; setting one to "none"
+    frees that joint alone, and "geometry" limits a joint under --joint-limits none."""
+    model = shared_data / "meshes" / "kenney-mini" / "character-male-a.glb"
+    walk = shared_data / "motion" / "clips" / "cmu_12_01_walk.bvh"
+    first = rig(model, walk, mapping_output=tmp_path / "map.json")
+    names = first.animated.rig.joint_names
+    held = [names[j] for j in first.animated.retargeted.held_back.tolist()]
+    doc = json.loads((tmp_path / "map.json").read_text())
+    assert doc["joint_limits"] == {n: "geometry" for n in held} and len(held) > 1
+    # Passed back unchanged: the same animation.
+    same = rig(model, walk, mapping=tmp_path / "map.json")
+    np.testing.assert_array_equal(
+        same.animated.retargeted.animation.rotations, first.animated.retargeted.animation.rotations
+    )
+    freed = held[0]
+    doc["joint_limits"][freed] = "none"
+    (tmp_path / "edited.json").write_text(json.dumps(doc))
+    edited = rig(model, walk, mapping=tmp_path / "edited.json")
+    now = [names[j] for j in edited.animated.retargeted.held_back.tolist()]
+    assert freed not in now and set(now) <= set(held) and len(now) >= len(held) - 1
+    (tmp_path / "one.json").write_text(json.dumps({**doc, "joint_limits": {held[-1]: "geometry"}}))
+    one = rig(model, walk, mapping=tmp_path / "one.json", options=Options(joint_limits="none"))
+    assert [names[j] for j in one.animated.retargeted.held_back.tolist()] == [held[-1]]

@@ -18,6 +18,7 @@ from usdrig.mapping import (
     map_skeletons,
     mapping_to_json,
     match_branch,
+    read_joint_limits,
     read_mapping_file,
     tree_centralities,
 )
@@ -195,6 +196,20 @@ def test_mapping_file_round_trip_and_override(tmp_path) -> None:
         ('{"format": "usdrig-mapping", "version": 1, "joints": []}', '"joints" must be'),
         ('{"format": "usdrig-mapping", "version": 1, "joints": {"nope": ""}}', "'nope' is not"),
         ('{"format": "usdrig-mapping", "version": 1, "joints": {"hips": "x"}}', "'x' is not"),
+        (
+            '{"format": "usdrig-mapping", "version": 1, "joints": {}, "joint_limits": []}',
+            '"joint_limits" must be',
+        ),
+        (
+            '{"format": "usdrig-mapping", "version": 1, "joints": {}, '
+            '"joint_limits": {"nope": "none"}}',
+            "'nope' is not",
+        ),
+        (
+            '{"format": "usdrig-mapping", "version": 1, "joints": {}, '
+            '"joint_limits": {"hips": "soft"}}',
+            "'soft' is not geometry or none",
+        ),
     ],
 )
 def test_bad_mapping_files(tmp_path, text: str, message: str) -> None:
@@ -202,7 +217,19 @@ def test_bad_mapping_files(tmp_path, text: str, message: str) -> None:
     path.write_text(text)
     with pytest.raises(InputError, match=message) as err:
         read_mapping_file(path, ("hips", "spine"), ("hips", "spine"))
+        read_joint_limits(path, ("hips", "spine"))
     assert str(path) in err.value.one_line()
+
+
+def test_joint_limits_in_mapping_files(tmp_path) -> None:
+    path = tmp_path / "map.json"
+    path.write_text('{"format": "usdrig-mapping", "version": 1, "joints": {}}')
+    assert read_joint_limits(path, ("hips",)) == {}
+    path.write_text(
+        '{"format": "usdrig-mapping", "version": 1, "joints": {}, '
+        '"joint_limits": {"hips": "none", "spine": "geometry"}}'
+    )
+    assert read_joint_limits(path, ("hips", "spine")) == {"hips": "none", "spine": "geometry"}
 
 
 def test_mapping_arrays_checked() -> None:

@@ -20,6 +20,7 @@ from usdrig.mapping import (
     JointMapping,
     apply_overrides,
     map_skeletons,
+    read_joint_limits,
     read_mapping_file,
     tree_centralities,
 )
@@ -196,6 +197,7 @@ def animate(
     # reference pose and MAPPING_POSES frames evenly spread over the clip; the
     # pose whose best branch costs sum lowest (the clip pose most like the
     # model's) wins, ties to the earlier.
+    per_joint: dict[str, str] = {}
     best = None
     f = motion.n_frames
     poses = [frame.reference_frame] + [
@@ -218,6 +220,7 @@ def animate(
     if mapping_file is not None:
         overrides = read_mapping_file(mapping_file, target.names, source.names)
         mapping = apply_overrides(mapping, overrides)
+        per_joint = read_joint_limits(mapping_file, target.names)
         warnings.extend(f"{os.fspath(mapping_file)}: {n}" for n in mapping.notes)
     t["mapping"] = time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -230,6 +233,7 @@ def animate(
         joints,
         root_motion=root_motion,
         joint_limits=joint_limits,
+        limited=[per_joint.get(n, joint_limits) == "geometry" for n in target.names],
     )
     t["retarget"] = time.perf_counter() - t0
     return Animated(rig, mapping, frame, rf, result, joints, mapping_pose, tuple(warnings), t)

@@ -302,7 +302,11 @@ def rig(
         timings["write"] = time.perf_counter() - t0
         say(f"wrote {target}")
     if map_target is not None and animated is not None:
-        text = mapping_to_json(animated.mapping, model=model_text, motion=os.fspath(motion))
+        names = animated.rig.joint_names
+        limited = tuple(names[j] for j in animated.retargeted.held_back.tolist())
+        text = mapping_to_json(
+            animated.mapping, model=model_text, motion=os.fspath(motion), limited=limited
+        )
         write_text_atomic(map_target, text)
         say(f"wrote {map_target}")
     return Result(

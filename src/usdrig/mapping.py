@@ -415,16 +415,30 @@ def _shared_joints(
 # --- mapping files ------------------------------------------------------------
 
 
-def mapping_to_json(mapping: JointMapping, *, model: str = "", motion: str = "") -> str:
-    """The mapping as JSON a person can read and edit (sorted keys, one joint per line)."""
+def mapping_to_json(
+    mapping: JointMapping,
+    *,
+    model: str = "",
+    motion: str = "",
+    limited: tuple[str, ...] = (),
+) -> str:
+    """The mapping as JSON a person can read and edit (sorted keys, one joint per line).
+
+    *limited* names the joints the joint limits held back; the file lists them
+    under ``"joint_limits"`` as ``"geometry"``, for a person to set to ``"none"``.
+    """
     doc = {
         "format": MAPPING_FORMAT,
         "version": MAPPING_VERSION,
         "model": model,
         "motion": motion,
         "about": 'joints: rig joint -> animation joint that drives it ("" = follows its '
-        "parent). Edit a value and pass the file back with --mapping.",
+        "parent). joint_limits: rig joint -> geometry (turns only as far as its parts "
+        "stay attached) or none (turns as the clip says); listed: the joints the limits "
+        "held back, unlisted joints take --joint-limits. Edit a value and pass the file "
+        "back with --mapping.",
         "joints": {r: s for r, s in zip(mapping.rig_joints, mapping.source_names, strict=True)},
+        "joint_limits": {r: "geometry" for r in limited},
         "limbs": [
             {
                 "rig_leaf": b.rig_leaf,
@@ -498,6 +512,42 @@ def read_mapping_file(
             )
         out[r] = s
     return out
+
+
+def read_joint_limits(path: str | os.PathLike[str], rig_joints: tuple[str, ...]) -> dict[str, str]:
+    """The mapping file's ``"joint_limits"``: {rig joint: "geometry" or "none"} (may be absent).
+
+    The file is assumed to be read by :func:`read_mapping_file` first (format, version).
+
+    Raises
+    ------
+    InputError
+        Not an object, a joint not in the rig, or a mode other than geometry or none.
+    """
+    p = Path(path)
+    doc = json.loads(p.read_text(encoding="utf-8"))
+    limits = doc.get("joint_limits", {})
+    if not isinstance(limits, dict):
+        raise InputError(
+            '"joint_limits" must be an object {rig joint: "geometry" or "none"}', file=p
+        )
+    rig_set = set(rig_joints)
+    for r, mode in limits.items():
+        if r not in rig_set:
+            raise InputError(
+                f"rig joint {r!r} is not in this rig",
+                file=p,
+                where=f'"joint_limits" / {r!r}',
+                hint="the rig's joint names are in a file written by --mapping-out",
+            )
+        if mode not in ("geometry", "none"):
+            raise InputError(
+                f"joint limit {mode!r} is not geometry or none",
+                file=p,
+                where=f'"joint_limits" / {r!r}',
+                hint='use "geometry" or "none"',
+            )
+    return dict(limits)
 
 
 def apply_overrides(mapping: JointMapping, overrides: dict[str, str]) -> JointMapping:

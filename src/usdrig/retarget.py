@@ -41,6 +41,7 @@ clip), with ``root_motion``:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -333,9 +334,16 @@ class RetargetResult:
     kept: np.ndarray | None = None
 
     @property
+    def held_back(self) -> np.ndarray:
+        """(L,) the joints the joint limits held back at some frame (by more than 1 %)."""
+        if self.kept is None:
+            return np.zeros(0, np.int64)
+        return np.flatnonzero(self.kept.min(axis=0) < 0.99)
+
+    @property
     def limited_joints(self) -> int:
-        """How many joints the joint limits held back at some frame (by more than 1 %)."""
-        return 0 if self.kept is None else int((self.kept.min(axis=0) < 0.99).sum())
+        """How many joints the joint limits held back (:attr:`held_back`)."""
+        return int(self.held_back.size)
 
 
 def retarget(
@@ -348,6 +356,7 @@ def retarget(
     *,
     root_motion: str = "full",
     joint_limits: str = "geometry",
+    limited: Sequence[bool] | None = None,
 ) -> RetargetResult:
     """Drive the rig's joints with the clip through *mapping*.
 
@@ -361,6 +370,11 @@ def retarget(
         Its ``source`` indexes ``motion_joints``.
     motion_joints : (N,) int
         The clip joints the mapping's motion joints are (:func:`motion_subtree`).
+    root_motion : "full", "in-place" or "none"
+    joint_limits : "geometry" (every joint turns only as far as its parts stay
+        attached, :mod:`usdrig.attachment`) or "none"
+    limited : (K,) bool, optional
+        Per joint, whether the limits apply; overrides *joint_limits*.
 
     Returns
     -------
@@ -372,7 +386,14 @@ def retarget(
         raise ValueError(f"root_motion must be one of {ROOT_MOTION_MODES}, got {root_motion!r}")
     if joint_limits not in JOINT_LIMIT_MODES:
         raise ValueError(f"joint_limits must be one of {JOINT_LIMIT_MODES}, got {joint_limits!r}")
-    limits = joint_limits == "geometry" and len(rig_frame_.meeting) == rig.n_joints
+    # Which joints the limits apply to: all (geometry) or none, unless *limited*
+    # says per joint (a mapping file's "joint_limits").
+    if limited is None:
+        limited = [joint_limits == "geometry"] * rig.n_joints
+    elif len(limited) != rig.n_joints:
+        raise ValueError(f"limited must have one entry per joint ({rig.n_joints})")
+    if len(rig_frame_.meeting) != rig.n_joints:
+        limited = [False] * rig.n_joints
     f = motion.n_frames
     k = rig.n_joints
     a = frame.rotation
@@ -442,7 +463,7 @@ def retarget(
                 guess = mul33(delta, c)
                 moved = np.swapaxes(guess @ v.T, 1, 2)  # (F, n, 3)
                 w_rot[t] = mul33(_align(moved, u_now), guess)
-            if p >= 0 and limits and rig_frame_.meeting[t] is not None:
+            if p >= 0 and limited[t] and rig_frame_.meeting[t] is not None:
                 # Joint limits from geometry: the turn relative to the parent,
                 # scaled down until the parts still meet.
                 w_rot[t], frac = limit_rotations(
