@@ -7,7 +7,10 @@ folder is absent they are skipped with a visible reason, except when
 
 from __future__ import annotations
 
+import json
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -44,3 +47,16 @@ def load_benchmark(name: str):
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
+
+
+def rigeval(shared_data: Path, stage: Path, gt: Path | None = None) -> dict:
+    """``rigeval.py STAGE [--gt GT] --json``, the shared evaluator, run as a process."""
+    tool = shared_data.parent / "tools" / "rigeval.py"
+    if not tool.is_file():
+        pytest.fail(f"{tool} is missing from the shared data")
+    cmd = [sys.executable, str(tool), str(stage), "--json"]
+    if gt is not None:
+        cmd += ["--gt", str(gt)]
+    run = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=False)
+    assert run.stdout, run.stderr[-2000:]
+    return json.loads(run.stdout)

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from conftest import rigeval
 from usdrig import tolerances
 from usdrig.api import Options, rig
 from usdrig.attachment import MeetingPairs, limit_rotations, meeting_pairs, opening
@@ -145,16 +146,7 @@ def test_options_and_retarget_reject_unknown_modes() -> None:
 
 
 def dislocation(shared_data: Path, out: Path) -> dict:
-    tool = shared_data.parent / "tools" / "rigeval.py"
-    run = subprocess.run(
-        [sys.executable, str(tool), str(out), "--json"],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        check=False,
-    )
-    assert run.stdout, run.stderr[-2000:]
-    return json.loads(run.stdout)["animation"]
+    return rigeval(shared_data, out)["animation"]
 
 
 def test_joint_limits_keep_a_toy_together(shared_data: Path, tmp_path: Path) -> None:

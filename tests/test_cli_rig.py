@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 from pxr import Usd, UsdGeom, UsdSkel, Vt
 
+from conftest import rigeval
 from usdrig.cli import main
 from usdrig.demo import write_demo_inputs
 from usdrig.io import load_scene
@@ -380,17 +381,9 @@ def test_inspect_without_graph_has_no_graph(tmp_path: Path) -> None:
 def test_rigeval_finds_no_structure_problem(shared_data: Path, tmp_path: Path) -> None:
     model = shared_data / "meshes" / "quaternius-mech" / "Leela.glb"
     gt = shared_data / "gt" / "quaternius-mech__Leela.gt.json"
-    tool = shared_data.parent / "tools" / "rigeval.py"
     out = tmp_path / "Leela.usdc"
     assert run_cli("rig", model, out, "--quiet")[0] == 0
-    proc = subprocess.run(
-        [sys.executable, str(tool), str(out), "--gt", str(gt), "--json"],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    rep = json.loads(proc.stdout)
+    rep = rigeval(shared_data, out, gt)
     assert rep["structure"] == []
     counts = rep["counts"]
     assert counts["skeleton_joints"] == counts["joints_moving_parts"] > 1

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +9,7 @@ import pytest
 from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
 from scipy.spatial.transform import Rotation
 
+from conftest import rigeval
 from usdrig import components
 from usdrig.errors import OutputError
 from usdrig.rig import Rig
@@ -404,21 +402,6 @@ def test_saved_stage_equals_written_file(tmp_path: Path) -> None:
 
 
 # -- rigeval on the stages written here ------------------------------------------------
-
-
-def rigeval(shared_data: Path, stage_path: Path) -> dict:
-    tool = shared_data.parent / "tools" / "rigeval.py"
-    if not tool.is_file():
-        pytest.fail(f"{tool} is missing from the shared data")
-    run = subprocess.run(
-        [sys.executable, str(tool), str(stage_path), "--json"],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        check=False,
-    )
-    assert run.stdout, run.stderr
-    return json.loads(run.stdout)
 
 
 def trivial_rig(model: Model) -> Rig:
