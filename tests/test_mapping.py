@@ -18,7 +18,6 @@ from usdrig.mapping import (
     map_skeletons,
     mapping_to_json,
     match_branch,
-    read_joint_limits,
     read_mapping_file,
     tree_centralities,
 )
@@ -176,12 +175,12 @@ def test_mapping_file_round_trip_and_override(tmp_path) -> None:
     path.write_text(mapping_to_json(m, model="m.glb", motion="c.bvh"))
     doc = json.loads(path.read_text())
     assert doc["joints"]["footL"] == "footL"
-    back = apply_overrides(m, read_mapping_file(path, a.names, m.motion_joints))
+    back = apply_overrides(m, read_mapping_file(path, a.names, m.motion_joints).joints)
     np.testing.assert_array_equal(back.source, m.source)
     assert set(back.origin) == {"file"} and back.notes == ()
     doc["joints"] = {"footL": "footR", "head": ""}
     path.write_text(json.dumps(doc))
-    edited = apply_overrides(m, read_mapping_file(path, a.names, m.motion_joints))
+    edited = apply_overrides(m, read_mapping_file(path, a.names, m.motion_joints).joints)
     got = dict(zip(edited.rig_joints, edited.source_names, strict=True))
     assert got["footL"] == "footR" and got["head"] == "" and got["footR"] == "footR"
     assert len(edited.notes) == 1 and "2 of" in edited.notes[0]
@@ -217,19 +216,19 @@ def test_bad_mapping_files(tmp_path, text: str, message: str) -> None:
     path.write_text(text)
     with pytest.raises(InputError, match=message) as err:
         read_mapping_file(path, ("hips", "spine"), ("hips", "spine"))
-        read_joint_limits(path, ("hips", "spine"))
     assert str(path) in err.value.one_line()
 
 
 def test_joint_limits_in_mapping_files(tmp_path) -> None:
     path = tmp_path / "map.json"
     path.write_text('{"format": "usdrig-mapping", "version": 1, "joints": {}}')
-    assert read_joint_limits(path, ("hips",)) == {}
+    assert read_mapping_file(path, ("hips",), ("hips",)).joint_limits == {}
     path.write_text(
         '{"format": "usdrig-mapping", "version": 1, "joints": {}, '
         '"joint_limits": {"hips": "none", "spine": "geometry"}}'
     )
-    assert read_joint_limits(path, ("hips", "spine")) == {"hips": "none", "spine": "geometry"}
+    got = read_mapping_file(path, ("hips", "spine"), ("hips",)).joint_limits
+    assert got == {"hips": "none", "spine": "geometry"}
 
 
 def test_mapping_arrays_checked() -> None:

@@ -20,7 +20,6 @@ from usdrig.mapping import (
     JointMapping,
     apply_overrides,
     map_skeletons,
-    read_joint_limits,
     read_mapping_file,
     tree_centralities,
 )
@@ -218,9 +217,9 @@ def animate(
             "drives the rig"
         )
     if mapping_file is not None:
-        overrides = read_mapping_file(mapping_file, target.names, source.names)
-        mapping = apply_overrides(mapping, overrides)
-        per_joint = read_joint_limits(mapping_file, target.names)
+        from_file = read_mapping_file(mapping_file, target.names, source.names)
+        mapping = apply_overrides(mapping, from_file.joints)
+        per_joint = from_file.joint_limits
         warnings.extend(f"{os.fspath(mapping_file)}: {n}" for n in mapping.notes)
     t["mapping"] = time.perf_counter() - t0
     t0 = time.perf_counter()

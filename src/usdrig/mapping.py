@@ -452,15 +452,24 @@ def mapping_to_json(
     return json.dumps(doc, indent=2) + "\n"
 
 
+@dataclass(frozen=True)
+class MappingFile:
+    """What a mapping file says, checked against both skeletons."""
+
+    joints: dict[str, str]  # rig joint -> animation joint that drives it, "" = none
+    joint_limits: dict[str, str]  # rig joint -> "geometry" or "none" (may be empty)
+
+
 def read_mapping_file(
     path: str | os.PathLike[str], rig_joints: tuple[str, ...], motion_joints: tuple[str, ...]
-) -> dict[str, str]:
-    """Read a mapping file: {rig joint: animation joint or ""}, checked against both skeletons.
+) -> MappingFile:
+    """Read a mapping file: its joints and its optional per-joint joint limits.
 
     Raises
     ------
     InputError
-        Unreadable JSON, wrong format, or a joint that is in neither skeleton.
+        Unreadable JSON, wrong format, a joint that is in neither skeleton, or a
+        joint limit other than geometry or none.
     """
     p = Path(path)
     try:
@@ -496,13 +505,7 @@ def read_mapping_file(
     out: dict[str, str] = {}
     for r, s in joints.items():
         if r not in rig_set:
-            raise InputError(
-                f"rig joint {r!r} is not in this rig ({len(rig_joints)} joints, e.g. "
-                f"{', '.join(rig_joints[:3])})",
-                file=p,
-                where=f'"joints" / {r!r}',
-                hint="the rig's joint names are in a file written by --mapping-out",
-            )
+            raise _unknown_rig_joint(p, "joints", r, rig_joints)
         if not isinstance(s, str) or (s and s not in motion_set):
             raise InputError(
                 f"animation joint {s!r} is not in the motion's skeleton",
@@ -511,35 +514,14 @@ def read_mapping_file(
                 hint=f'use "" (follow the parent) or one of {", ".join(motion_joints[:4])}, ...',
             )
         out[r] = s
-    return out
-
-
-def read_joint_limits(path: str | os.PathLike[str], rig_joints: tuple[str, ...]) -> dict[str, str]:
-    """The mapping file's ``"joint_limits"``: {rig joint: "geometry" or "none"} (may be absent).
-
-    The file is assumed to be read by :func:`read_mapping_file` first (format, version).
-
-    Raises
-    ------
-    InputError
-        Not an object, a joint not in the rig, or a mode other than geometry or none.
-    """
-    p = Path(path)
-    doc = json.loads(p.read_text(encoding="utf-8"))
     limits = doc.get("joint_limits", {})
     if not isinstance(limits, dict):
         raise InputError(
             '"joint_limits" must be an object {rig joint: "geometry" or "none"}', file=p
         )
-    rig_set = set(rig_joints)
     for r, mode in limits.items():
         if r not in rig_set:
-            raise InputError(
-                f"rig joint {r!r} is not in this rig",
-                file=p,
-                where=f'"joint_limits" / {r!r}',
-                hint="the rig's joint names are in a file written by --mapping-out",
-            )
+            raise _unknown_rig_joint(p, "joint_limits", r, rig_joints)
         if mode not in ("geometry", "none"):
             raise InputError(
                 f"joint limit {mode!r} is not geometry or none",
@@ -547,7 +529,17 @@ def read_joint_limits(path: str | os.PathLike[str], rig_joints: tuple[str, ...])
                 where=f'"joint_limits" / {r!r}',
                 hint='use "geometry" or "none"',
             )
-    return dict(limits)
+    return MappingFile(out, dict(limits))
+
+
+def _unknown_rig_joint(p: Path, key: str, name: str, rig_joints: tuple[str, ...]) -> InputError:
+    return InputError(
+        f"rig joint {name!r} is not in this rig ({len(rig_joints)} joints, e.g. "
+        f"{', '.join(rig_joints[:3])})",
+        file=p,
+        where=f'"{key}" / {name!r}',
+        hint="the rig's joint names are in a file written by --mapping-out",
+    )
 
 
 def apply_overrides(mapping: JointMapping, overrides: dict[str, str]) -> JointMapping:
