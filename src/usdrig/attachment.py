@@ -102,9 +102,13 @@ def opening(rotations: np.ndarray, pivot: np.ndarray, pairs: MeetingPairs) -> np
     rel = pairs.child - pivot  # (n, 3)
     moved = rotations @ rel.T  # (F, 3, n)
     gap = np.linalg.norm(moved + (pivot - pairs.parent).T[None], axis=1) - pairs.rest  # (F, n)
-    n = gap.shape[1]
-    kth = min(n - 1, int(tolerances.ATTACHMENT_QUANTILE * (n - 1) + 0.5))
+    kth = _pairs_to_hold(gap.shape[1]) - 1
     return np.partition(gap, kth, axis=1)[:, kth]
+
+
+def _pairs_to_hold(n: int) -> int:
+    """How many of n meeting pairs must hold: the ATTACHMENT_QUANTILE quantile, 1 to n."""
+    return min(n - 1, int(tolerances.ATTACHMENT_QUANTILE * (n - 1) + 0.5)) + 1
 
 
 def limit_rotations(
@@ -146,13 +150,13 @@ def limit_rotations(
     a = pairs.child - pivot  # (n, 3)
     b = pairs.parent - pivot
     n = a.shape[0]
-    need = min(n - 1, int(tolerances.ATTACHMENT_QUANTILE * (n - 1) + 0.5)) + 1  # pairs that hold
-    ab = np.einsum("ni,ni->n", a, b)
+    need = _pairs_to_hold(n)
+    aa, ab, bb = (np.einsum("ni,ni->n", x, y) for x, y in ((a, a), (a, b), (b, b)))
     reach = (pairs.rest + tolerance) ** 2
     # A pair at distance |a| from the pivot moves by at most 2 |a| sin(x / 2) under a
     # turn by x: turns smaller than the need-th largest such safe angle hold
     # whatever their axis, and are told apart by their trace alone.
-    lever = np.sqrt(np.einsum("ni,ni->n", a, a))
+    lever = np.sqrt(aa)
     safe = np.sort(2.0 * np.arcsin(np.minimum(1.0, tolerance / np.maximum(2.0 * lever, 1e-300))))
     turns = mul33(parent, child, transpose_a=True)
     trace = turns[:, 0, 0] + turns[:, 1, 1] + turns[:, 2, 2]
@@ -165,7 +169,7 @@ def limit_rotations(
     # Pair i holds while b.(R a) >= (|a|^2 + |b|^2 - (rest + tolerance)^2) / 2, and
     # b.(R a) = sum_jk R_jk b_j a_k: one matrix product checks every turn.
     outer = np.ascontiguousarray((b[:, :, None] * a[:, None, :]).reshape(n, 9).T)
-    norms = 0.5 * (np.einsum("ni,ni->n", a, a) + np.einsum("ni,ni->n", b, b) - reach)
+    norms = 0.5 * (aa + bb - reach)
     turn = turns[maybe]
     held = turn.reshape(-1, 9) @ outer >= norms
     fails = held.sum(axis=1) < need
@@ -193,18 +197,12 @@ def limit_rotations(
     allowed[at] = np.minimum(
         theta[bad], _MARGIN * np.sort(first, axis=1)[:, n - need].astype(np.float64)
     )  # the need-th largest
-    if step > 1:
+    if step > 1:  # (with stride 1 every frame is sampled)
         allowed = np.interp(np.arange(f), sampled, allowed)
-        rows = np.arange(f)
-    else:
-        rows = sampled
-    frac = np.ones(f)
-    over = rows[theta[rows] > allowed]
-    frac[over] = allowed[over if step > 1 else np.searchsorted(sampled, over)] / theta[over]
-    lim = np.flatnonzero(frac < 1.0)
-    keep[lim] = frac[lim]
+    lim = np.flatnonzero(theta > allowed)
+    keep[lim] = allowed[lim] / theta[lim]
     out = child.copy()
-    out[lim] = mul33(parent[lim], _scaled(turns[lim], theta[lim], frac[lim]))
+    out[lim] = mul33(parent[lim], _scaled(turns[lim], theta[lim], keep[lim]))
     return out, keep
 
 
