@@ -42,20 +42,19 @@ def limit(turns: np.ndarray, pivot, pairs: MeetingPairs, stride: int = 1):
 
 
 def test_a_hinge_on_the_contact_is_free() -> None:
-    # A disk pressed flat against its parent, pivot at its centre: swinging about
-    # an axis through the disk keeps the pairs on the axis closed.
-    pairs = ring()
-    turns = swings([1.0, 0.0, 0.0], np.linspace(0.0, 90.0, 31))
+    # Parts meeting along a line through the pivot (a hinge's edge): turning
+    # about that line keeps every pair closed, however far it turns.
+    x = np.linspace(-0.1, 0.1, 24)
+    edge = np.c_[x, np.zeros(24), np.zeros(24)]
+    pairs = pairs_of(edge, edge + [0.0, 0.0001, 0.0])
+    turns = swings([1.0, 0.0, 0.0], np.linspace(0.0, 170.0, 35))
     out, kept = limit(turns, [0.0, 0.0, 0.0], pairs)
-    # A third of the pairs must hold: only those near the axis do, so a large
-    # swing is held back, but never below what keeps them within the tolerance.
+    assert (kept == 1.0).all() and np.array_equal(out, turns)
+    # Swinging the same edge about a crossing axis opens all but the pairs near
+    # the pivot: held back, to within the tolerance.
+    out, kept = limit(swings([0.0, 1.0, 0.0], np.linspace(0.0, 90.0, 31)), [0.0, 0.0, 0.0], pairs)
+    assert kept[0] == 1.0 and kept[-1] < 0.5
     assert (opening(out, np.zeros(3), pairs) <= TOL + 1e-6).all()
-    assert kept[0] == 1.0
-    # The pivot on one pair of a ring: a swing about an axis through that pair
-    # and the ring's centre keeps every pair on the axis closed.
-    on = pairs.child[0]
-    out, kept = limit(swings(on, np.linspace(0.0, 120.0, 13)), [0.0, 0.0, 0.0], pairs)
-    np.testing.assert_allclose(kept[:2], 1.0)
 
 
 def test_a_cuff_swinging_off_its_leg_is_held_back_exactly() -> None:
@@ -137,7 +136,7 @@ def test_meeting_pairs_are_where_parts_touch() -> None:
     assert (arm_pairs.rest <= arm_pairs.rest.min() + 0.05 + 1e-12).all()
 
 
-def test_options_and_retarget_reject_unknown_modes() -> None:
+def test_options_reject_unknown_joint_limits() -> None:
     with pytest.raises(ValueError, match="joint_limits"):
         Options(joint_limits="soft")
 

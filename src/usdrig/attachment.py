@@ -4,7 +4,7 @@ A rigid multi-part model can only bend where its parts meet in a way that
 allows it: a part hinged where it touches its parent swings freely about that
 hinge, but a cuff around a leg, a shoe over an ankle or a toy's arm sunk into its
 torso opens at the rim as soon as it swings. Retargeting a human clip onto
-such a toy asks for swings of 60 to 130 degrees there (the Kenney mini's
+such a toy asks for swings of up to 133 degrees there (the Kenney mini's
 T-pose arms hung down by a walk, its cuffs turned like toes).
 
 For every joint and its parent we keep the *meeting pairs*: the joint's
