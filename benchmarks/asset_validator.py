@@ -1,6 +1,6 @@
 """Report: NVIDIA's omniverse-asset-validator on every kind of usdrig output.
 
-Writes the outputs that ``tests/test_asset_validator.py`` checks (demo robot
+Writes the outputs that ``tests/usd/test_asset_validator.py`` checks (demo robot
 rig, CMU walk motion and Leela rig, each as .usda and .usdc, and an
 ``--as-layer`` rig of the USD tractor, with the tractor itself for comparison),
 runs the validator's default rules on each and prints one markdown table row

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from usdrig.io.bvh import read_bvh
-from usdrig.motion import world_positions
+from usdrig.motion.kinematics import world_positions
 
 CLIP = Path("motion") / "clips" / "cmu_01_03_climb.bvh"
 TARGET_SECONDS = 0.15

@@ -25,11 +25,11 @@ from pathlib import Path
 
 import numpy as np
 
-from usdrig.components import split
-from usdrig.contact import contact_graph
 from usdrig.io import load_scene
-from usdrig.sampling import sample_components
-from usdrig.scene import Model, PrimInfo, Scene
+from usdrig.io.scene import PrimInfo, Scene
+from usdrig.rig.components import Model, split
+from usdrig.rig.contact import contact_graph
+from usdrig.rig.sampling import sample_components
 
 # Corners and triangles of a unit box, outward facing.
 _CORNERS = np.array(

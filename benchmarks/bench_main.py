@@ -9,11 +9,11 @@ Three parts, all in one run:
   read_motion, sampling, ..., mapping, retarget, hooks, stage, validate,
   write), their sum and the wall time of the call, after one warm-up call;
   and, for context, the wall time of ``python -c "import usdrig.api"``.
-* Retargeting alone: ``usdrig.retarget.retarget`` of ``cmu_01_03_climb.bvh``
+* Retargeting alone: ``usdrig.motion.retarget.retarget`` of ``cmu_01_03_climb.bvh``
   (4511 frames) onto two targets: BrainStem.glb's rig (71 joints), and a
   synthetic model of exactly 60 joints, ``bench_contact.comb_model(8, 7, 1,
   floating=3)`` (one comb of 7 rows of 8 touching boxes on a spine, plus 3
-  floating boxes: 60 parts, one joint each). ``usdrig.animate.animate`` runs
+  floating boxes: 60 parts, one joint each). ``usdrig.motion.animate.animate`` runs
   once per target; its pieces (re-rooted rig, rig frame, clip frame, mapping,
   clip joints) are then passed to ``retarget`` as ``animate`` passes them.
   Target under 0.5 s.
@@ -153,8 +153,8 @@ def bench_api(model: Path, motion: Path, runs: int) -> dict:
 def bench_retarget(name: str, details, clip, runs: int, map_runs: int) -> dict:
     """``retarget`` on ``animate``'s pieces, ``runs`` times; then ``animate`` itself
     ``map_runs`` more times for its ``mapping`` timing (the baseline)."""
-    from usdrig.animate import animate
-    from usdrig.retarget import retarget
+    from usdrig.motion.animate import animate
+    from usdrig.motion.retarget import retarget
 
     a = animate(details, clip)  # the pieces; also the warm-up
 
@@ -268,9 +268,9 @@ def main() -> int:
     print(f"  largest step: {top}, {share:.0%} of the sum of timings")
 
     # 2. Retargeting alone, and 3. the baselines.
-    from usdrig.components import split
     from usdrig.io import load_scene
-    from usdrig.rigging import rig_model
+    from usdrig.rig.build import rig_model
+    from usdrig.rig.components import split
 
     read_climb, clip = bench_read(climb, rruns)
     read_walk, _ = bench_read(walk, rruns)

@@ -17,9 +17,9 @@ from pathlib import Path
 from bench_contact import median_seconds  # benchmarks/ is on sys.path when run as a script
 from benchdata import default_data_dir
 
-from usdrig.components import split
 from usdrig.io import load_scene
-from usdrig.motion_stage import write_motion
+from usdrig.rig.components import split
+from usdrig.usd.motion_stage import write_motion
 
 
 def main() -> int:

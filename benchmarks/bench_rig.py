@@ -70,8 +70,8 @@ def _max_rss_mib() -> float:
 
 def _model(spec: str):
     """The Model of ``comb:N`` (a synthetic size of SHAPES) or of a model file."""
-    from usdrig.components import split
     from usdrig.io import load_scene
+    from usdrig.rig.components import split
 
     if spec.startswith("comb:"):
         return _bench_contact().comb_model(*SHAPES[int(spec[5:])])[0]
@@ -79,8 +79,8 @@ def _model(spec: str):
 
 
 def _one_run(model, out: Path) -> dict:
-    from usdrig.rig_stage import write_rig
-    from usdrig.rigging import rig_model
+    from usdrig.rig.build import rig_model
+    from usdrig.usd.rig_stage import write_rig
 
     t0 = time.perf_counter()
     res = rig_model(model)
@@ -144,10 +144,10 @@ def run_child(spec: str, runs: int) -> dict:
 
 
 def bench_brainstem(path: Path, runs: int) -> dict:
-    from usdrig.components import split
     from usdrig.io import load_scene
-    from usdrig.rig_stage import write_rig
-    from usdrig.rigging import rig_model
+    from usdrig.rig.build import rig_model
+    from usdrig.rig.components import split
+    from usdrig.usd.rig_stage import write_rig
 
     t0 = time.perf_counter()
     model = split(load_scene(path))

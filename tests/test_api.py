@@ -11,11 +11,12 @@ import pytest
 from pxr import Gf, Usd, UsdGeom, UsdSkel, Vt
 
 import usdrig.api
-from usdrig import api, schema
+from usdrig import api
+from usdrig.checks.validate import errors, validate_file
 from usdrig.demo import write_demo_inputs
 from usdrig.errors import InputError, OutputError, UsdrigError
-from usdrig.usdstage import save_stage
-from usdrig.validate import errors, validate_file
+from usdrig.usd import schema
+from usdrig.usd.stage import save_stage
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -49,7 +49,9 @@ from pxr import Sdf, Usd, UsdGeom, UsdSkel
 
 from conftest import in_ci
 from usdrig import api, demo
-from usdrig.rig_stage import RigAnimation, rest_translations, write_rig
+from usdrig.motion.animation import RigAnimation
+from usdrig.rig.rigged import rest_translations
+from usdrig.usd.rig_stage import write_rig
 
 # The largest vertex difference allowed, as a fraction of the model's height.
 TOLERANCE = 0.0005  # 0.05 %

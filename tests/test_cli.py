@@ -122,7 +122,7 @@ def test_inspect_json_on_demo_robot(tmp_path: Path) -> None:
 
 
 def test_demo_command(tmp_path: Path) -> None:
-    from usdrig.validate import errors, validate_file
+    from usdrig.checks.validate import errors, validate_file
 
     out = tmp_path / "demo" / "robot_walk.usda"
     res = run("demo", str(out))

@@ -24,12 +24,12 @@ import pytest
 from pxr import Usd, UsdGeom, UsdSkel, Vt
 
 from conftest import rigeval
+from usdrig.checks.validate import errors, validate_file
 from usdrig.cli import main
 from usdrig.demo import write_demo_inputs
 from usdrig.io import load_scene
-from usdrig.rig_stage import SOURCE_PRIM_ATTR
-from usdrig.scene import Scene
-from usdrig.validate import errors, validate_file
+from usdrig.io.scene import Scene
+from usdrig.usd.rig_stage import SOURCE_PRIM_ATTR
 
 TRACTOR = "usd-mini-car-kit/assets/vehicles/tractor/asset/tractorFullAsset.usda"
 # (id, model path under meshes/ or "demo", extra CLI arguments, folder whose files are hashed)

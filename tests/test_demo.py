@@ -199,8 +199,8 @@ def test_robot_size_orientation_and_sides(parts: dict[str, trimesh.Trimesh]) -> 
 
 
 def test_robot_reads_into_one_component_per_part(tmp_path: Path, glb: bytes) -> None:
-    from usdrig import components
     from usdrig.io import gltf as gltf_reader
+    from usdrig.rig import components
 
     path = tmp_path / "robot.glb"
     path.write_bytes(glb)

@@ -10,10 +10,11 @@ from pathlib import Path
 import pytest
 from pxr import Usd, UsdGeom
 
-from usdrig import api, hooks, schema
+from usdrig import api, hooks
 from usdrig.demo import write_demo_inputs
 from usdrig.errors import OutputError, UsdrigError
-from usdrig.rigging import RigResult
+from usdrig.rig.build import RigResult
+from usdrig.usd import schema
 
 ROOT = Path(__file__).resolve().parent.parent
 

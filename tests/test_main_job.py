@@ -13,8 +13,8 @@ from pxr import Usd, UsdSkel
 
 from conftest import shared_data_dir
 from usdrig import api, demo
+from usdrig.checks.validate import errors, validate_file
 from usdrig.errors import InputError
-from usdrig.validate import errors, validate_file
 
 
 def run(*args: str) -> subprocess.CompletedProcess:

@@ -31,7 +31,7 @@ Example, on the procedural demo robot:
 Motion
 ------
 Given a BVH clip, :func:`rig` also maps the rig's joints onto the clip's
-(:mod:`usdrig.mapping`), retargets the clip (:mod:`usdrig.retarget`) and binds
+(:mod:`usdrig.motion.mapping`), retargets the clip (:mod:`usdrig.motion.retarget`) and binds
 it to the Skeleton as a SkelAnimation; ``Result.mapping`` is the mapping.
 ``mapping=`` reads a mapping file (written with ``mapping_output=``) that
 reproduces or overrides the automatic one.
@@ -50,18 +50,19 @@ from types import MappingProxyType
 from pxr import Usd
 
 from usdrig import hooks as _hooks
-from usdrig.animate import Animated, animate
-from usdrig.components import MODES, split
+from usdrig.checks.validate import Finding, validate_file, validate_stage
 from usdrig.errors import InputError, OutputError, UsdrigError
 from usdrig.io import load_motion, load_scene
 from usdrig.io.usd import USD_EXTENSIONS, read_usd
-from usdrig.mapping import JointMapping, mapping_to_json
-from usdrig.retarget import JOINT_LIMIT_MODES, ROOT_MOTION_MODES
-from usdrig.rig import Rig
-from usdrig.rig_stage import rig_to_stage
-from usdrig.rigging import RigOptions, RigResult, rig_model
-from usdrig.usdstage import check_output_path, save_stage, write_text_atomic
-from usdrig.validate import Finding, validate_file, validate_stage
+from usdrig.motion.animate import Animated, animate
+from usdrig.motion.mapping import JointMapping
+from usdrig.motion.mapping_file import mapping_to_json
+from usdrig.motion.retarget import JOINT_LIMIT_MODES, ROOT_MOTION_MODES
+from usdrig.rig.build import RigOptions, RigResult, rig_model
+from usdrig.rig.components import MODES, split
+from usdrig.rig.rigged import Rig
+from usdrig.usd.rig_stage import rig_to_stage
+from usdrig.usd.stage import check_output_path, save_stage, write_text_atomic
 
 __all__ = ["Options", "Result", "rig"]
 
@@ -70,13 +71,13 @@ __all__ = ["Options", "Result", "rig"]
 class Options:
     """How :func:`rig` rigs and writes a model."""
 
-    components: str = "islands"  # "islands" or "prims" (see usdrig.components)
+    components: str = "islands"  # "islands" or "prims" (see usdrig.rig.components)
     epsilon: float | None = None  # contact distance, fraction of the diagonal; None: default
     root_name: str = ""  # SkelRoot name of a standalone rig; "" derives it from the file
     motion_up_axis: str = "auto"  # the clip's up axis: "auto" (detected), "Y" or "Z"
-    root_motion: str = "full"  # "full", "in-place" or "none" (usdrig.retarget)
+    root_motion: str = "full"  # "full", "in-place" or "none" (usdrig.motion.retarget)
     # "geometry": a joint turns only as far as its parts stay attached to its
-    # parent's (usdrig.attachment); "none": the clip's turns as they are.
+    # parent's (usdrig.rig.attachment); "none": the clip's turns as they are.
     joint_limits: str = "geometry"
     rig: RigOptions = field(default_factory=RigOptions)  # everything else of the method
 
@@ -95,7 +96,7 @@ class Options:
             )
 
     def rig_options(self) -> RigOptions:
-        """The :class:`~usdrig.rigging.RigOptions` to rig with (``epsilon`` applied)."""
+        """The :class:`~usdrig.rig.build.RigOptions` to rig with (``epsilon`` applied)."""
         return self.rig if self.epsilon is None else replace(self.rig, epsilon=self.epsilon)
 
 
@@ -155,7 +156,7 @@ def rig(
         Component mode, contact epsilon, SkelRoot name, the method's settings.
     as_layer : bool
         For a USD model: write only the rig, as a layer over the untouched
-        model file (:mod:`usdrig.layer_output`). The model must be a file (or a
+        model file (:mod:`usdrig.usd.layer`). The model must be a file (or a
         stage opened from one).
     hooks : bool
         Run the entry-point hooks of :mod:`usdrig.hooks` (default True).
@@ -165,7 +166,7 @@ def rig(
     progress : callable, optional
         Receives one short message per step.
     mapping : path-like, optional
-        A mapping file (JSON, see :mod:`usdrig.mapping`) whose joints override
+        A mapping file (JSON, see :mod:`usdrig.motion.mapping`) whose joints override
         the automatic mapping. Needs ``motion``.
     mapping_output : path-like, optional
         Write the mapping used as JSON here (atomically). Needs ``motion``.
@@ -273,7 +274,7 @@ def rig(
     # 3. Stage.
     t0 = time.perf_counter()
     if as_layer:
-        from usdrig.layer_output import rig_layer
+        from usdrig.usd.layer import rig_layer
 
         built = rig_layer(details, layer_input, anchor=target)
         stage = built.stage

@@ -16,7 +16,7 @@ import sys
 import time
 from collections.abc import Sequence
 
-from usdrig import __version__
+from usdrig.core.version import __version__
 from usdrig.errors import UsdrigError
 
 SUBCOMMANDS = ("inspect", "rig", "motion", "check", "demo")
@@ -266,7 +266,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def cmd_inspect(args: argparse.Namespace) -> int:
-    from usdrig.report import format_report, inspect_model
+    from usdrig.rig.report import format_report, inspect_model
 
     rep = inspect_model(args.model, args.components, graph=args.graph)
     if args.json:
@@ -299,7 +299,7 @@ def cmd_rig(args: argparse.Namespace) -> int:
 
 
 def cmd_motion(args: argparse.Namespace) -> int:
-    from usdrig.motion_stage import MotionOptions, write_motion
+    from usdrig.usd.motion_stage import MotionOptions, write_motion
 
     con = Console(args.quiet)
     opts = MotionOptions(
@@ -319,8 +319,9 @@ def cmd_motion(args: argparse.Namespace) -> int:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
+    from usdrig.checks.run import check_file
+    from usdrig.checks.validate import counts
     from usdrig.errors import InputError
-    from usdrig.validate import check_file, counts
 
     if (args.in_place or args.output) and not args.fix:
         raise InputError("--in-place and -o/--output only go with --fix")
@@ -365,8 +366,8 @@ def cmd_check(args: argparse.Namespace) -> int:
 def cmd_demo(args: argparse.Namespace) -> int:
     from usdrig.api import rig
     from usdrig.demo import write_demo_inputs
-    from usdrig.motion_stage import write_motion
-    from usdrig.usdstage import check_output_path
+    from usdrig.usd.motion_stage import write_motion
+    from usdrig.usd.stage import check_output_path
 
     con = Console(args.quiet)
     folder = args.inputs or (

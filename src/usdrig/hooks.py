@@ -10,7 +10,7 @@ groups (in its ``pyproject.toml``)::
     asset_info = "studio_hooks:add_asset_info"
 
 ``usdrig.post_rig``
-    ``hook(result: usdrig.rigging.RigResult, context: HookContext)``, called
+    ``hook(result: usdrig.rig.build.RigResult, context: HookContext)``, called
     once the model is rigged, before a stage exists.
 ``usdrig.pre_write``
     ``hook(stage: pxr.Usd.Stage, context: HookContext)``, called with the
@@ -68,7 +68,7 @@ class HookContext:
     components: str  # "islands" or "prims"
     component_count: int
     epsilon: float  # contact distance, fraction of the bounding-box diagonal
-    as_layer: bool  # the stage is a layer over the USD model (usdrig.layer_output)
+    as_layer: bool  # the stage is a layer over the USD model (usdrig.usd.layer)
 
 
 def discover(group: str) -> tuple[metadata.EntryPoint, ...]:
@@ -171,7 +171,8 @@ def provenance(stage: Usd.Stage, context: HookContext) -> None:
     (``model`` and ``motion`` as given to :func:`usdrig.api.rig`) on the default
     prim, so a stage that went through the API says how it was asked for.
     """
-    from usdrig import __version__, schema
+    from usdrig.core.version import __version__
+    from usdrig.usd import schema
 
     prim = stage.GetDefaultPrim()
     if not prim:

@@ -63,7 +63,7 @@ ATTACH_FRACTION: float = 0.4
 LOW_RES_MIN_AREA: float = 0.02
 LOW_RES_MIN_LENGTH: float = 0.05
 
-# Mirror symmetry (usdrig.symmetry): a part's reflected centre must land within
+# Mirror symmetry (usdrig.rig.symmetry): a part's reflected centre must land within
 # this fraction of the diagonal of a part whose area is within SYMMETRY_AREA
 # (relative) of its own; a model is symmetric when parts holding at least
 # SYMMETRY_MIN_AREA of the surface have twins (or sit on the plane).
@@ -88,7 +88,7 @@ NESTED_FRACTION: float = 0.25
 # merged Tank.glb's wheels (20 joints to 5; docs/rigging.md).
 LEAF_RATIO: float = 0.05
 
-# Joint mapping (usdrig.mapping): node-cost weights a1..a5 of position,
+# Joint mapping (usdrig.motion.mapping): node-cost weights a1..a5 of position,
 # relative position along the branch, degree centrality, betweenness and area
 # share, from the paper (Bharaj et al. 2012, section 3.4: 10.0, 2.0, 0.2, 1.0, 0.5).
 MAPPING_WEIGHTS: tuple[float, float, float, float, float] = (10.0, 2.0, 0.2, 1.0, 0.5)
@@ -99,14 +99,14 @@ MAPPING_WEIGHTS: tuple[float, float, float, float, float] = (10.0, 2.0, 0.2, 1.0
 # mid-stride pose, and Leela's cockpit (no arms) took Bandai's right arm.
 MAPPING_SIDE_MARGIN: float = 0.02
 MAPPING_SIDE_PENALTY: float = 1.0
-# Clip poses the mapping tries besides the reference pose (usdrig.animate).
+# Clip poses the mapping tries besides the reference pose (usdrig.motion.animate).
 MAPPING_POSES: int = 5
 # A part whose neighbours (two or more) all touch one host part too, with at
 # most this fraction of the host's area, collapses into the host (tufts of hair
-# on a head; usdrig.clustering.Criteria.satellite).
+# on a head; usdrig.rig.clustering.Criteria.satellite).
 SATELLITE_RATIO: float = 0.1
 
-# Joint limits from geometry (usdrig.attachment; retargeting). A joint's turn
+# Joint limits from geometry (usdrig.rig.attachment; retargeting). A joint's turn
 # relative to its parent is scaled down until the third of the pairs of
 # samples where its parts meet the parent's that open least (quantile 0.35)
 # open by at most ATTACHMENT_TOLERANCE of the model's height. At most

@@ -1,7 +1,12 @@
-"""Readers: one entry point per kind of input, dispatching on the file extension.
+"""The reading stage: files in, a Scene or a Motion out.
 
-The format layers (``gltf``, ``usd``, ``bvh``) know nothing of rigging; they
-return the arrays of :mod:`usdrig.scene` and :mod:`usdrig.motion`.
+Takes a glTF/GLB or USD model, or a BVH clip, and gives the two types every
+later stage starts from: :class:`~usdrig.io.scene.Scene` (a world-space
+triangle soup with its prims) and :class:`~usdrig.io.clip.Motion` (a joint
+forest and its clip as arrays). One entry point per kind of input
+(:func:`load_scene`, :func:`load_motion`) dispatches on the file extension to
+the format readers (:mod:`~usdrig.io.gltf`, :mod:`~usdrig.io.usd`,
+:mod:`~usdrig.io.bvh`), which know nothing of rigging and author nothing.
 """
 
 from __future__ import annotations
@@ -10,8 +15,10 @@ import os
 from pathlib import Path
 
 from usdrig.errors import InputError
-from usdrig.motion import Motion
-from usdrig.scene import Scene
+from usdrig.io.clip import Motion
+from usdrig.io.scene import Scene
+
+__all__ = ["MODEL_EXTENSIONS", "MOTION_EXTENSIONS", "Motion", "Scene", "load_motion", "load_scene"]
 
 MODEL_EXTENSIONS = (".gltf", ".glb", ".usd", ".usda", ".usdc", ".usdz")
 MOTION_EXTENSIONS = (".bvh",)
@@ -33,7 +40,7 @@ def _existing(path: str | os.PathLike[str], kinds: tuple[str, ...], what: str) -
 
 
 def load_scene(path: str | os.PathLike[str]) -> Scene:
-    """Read a glTF/GLB or USD model into a :class:`usdrig.scene.Scene`."""
+    """Read a glTF/GLB or USD model into a :class:`usdrig.io.scene.Scene`."""
     p = _existing(path, MODEL_EXTENSIONS, "model")
     if p.suffix.lower() in (".gltf", ".glb"):
         from usdrig.io.gltf import read_gltf
@@ -45,7 +52,7 @@ def load_scene(path: str | os.PathLike[str]) -> Scene:
 
 
 def load_motion(path: str | os.PathLike[str]) -> Motion:
-    """Read a BVH clip into a :class:`usdrig.motion.Motion`."""
+    """Read a BVH clip into a :class:`usdrig.io.clip.Motion`."""
     p = _existing(path, MOTION_EXTENSIONS, "motion")
     from usdrig.io.bvh import read_bvh
 

@@ -44,13 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from usdrig.errors import BvhError
-from usdrig.motion import (
-    POSITION_CHANNELS,
-    ROTATION_CHANNELS,
-    SCALE_CHANNELS,
-    Motion,
-    Skeleton,
-)
+from usdrig.io.clip import POSITION_CHANNELS, ROTATION_CHANNELS, SCALE_CHANNELS, Motion, Skeleton
 
 __all__ = ["read_bvh", "parse_bvh"]
 

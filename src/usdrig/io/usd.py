@@ -1,4 +1,4 @@
-"""Read a USD stage into a :class:`usdrig.scene.Scene`.
+"""Read a USD stage into a :class:`usdrig.io.scene.Scene`.
 
 The reader works on the *composed* stage: references, payloads (all loaded)
 and variants as authored. It keeps every Mesh prim a renderer would draw at
@@ -50,34 +50,35 @@ own up axis (``Scene.meters_per_unit``, ``Scene.up_axis``). When
 ``metersPerUnit`` or ``upAxis`` is not authored, USD's fallbacks (0.01, "Y")
 are used and a warning says so. Layers used by the stage that author other
 units or up axis are reported, because USD does not rescale references.
+
+Step 1 and USD's diagnostics are in :mod:`usdrig.io.usd_open`, steps 3 and 4
+for one Mesh in :mod:`usdrig.io.usd_mesh`, step 5 in :mod:`usdrig.io.usd_look`;
+this module selects the prims and assembles the Scene.
 """
 
 from __future__ import annotations
 
 import os
-import re
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass, replace
-from pathlib import Path
 
 import numpy as np
-from pxr import Sdf, Tf, Usd, UsdGeom, UsdShade, UsdSkel
+from pxr import Sdf, Usd, UsdGeom, UsdShade, UsdSkel
 
 from usdrig.errors import UsdInputError
-from usdrig.scene import PrimInfo, Scene
+from usdrig.io.scene import PrimInfo, Scene
+from usdrig.io.usd_look import _materials_and_colors, _texture_warnings
+from usdrig.io.usd_mesh import _Notes, _read_mesh, triangulate
+from usdrig.io.usd_open import (
+    _DEFAULT,
+    USD_EXTENSIONS,
+    _clean,
+    _open,
+    _trapped_diagnostics,
+)
 
-USD_EXTENSIONS = (".usd", ".usda", ".usdc", ".usdz")
+__all__ = ["USD_EXTENSIONS", "read_usd", "triangulate"]
 
-_DEFAULT = Usd.TimeCode.Default()
 _PREDICATE = Usd.TraverseInstanceProxies()
-_WHITE = (1.0, 1.0, 1.0)
-
-# Two placements of a skinned mesh (its transform, its UsdSkel bind pose) that
-# differ by less than this, relative to the largest matrix entry, are the same
-# placement written twice; float32 round-trips of authored matrices stay far
-# below it.
-_BIND_PLACEMENT_TOL = 1e-6
 
 
 def read_usd(source: str | os.PathLike[str] | Usd.Stage) -> Scene:
@@ -118,109 +119,6 @@ def read_usd(source: str | os.PathLike[str] | Usd.Stage) -> Scene:
     # USD's own diagnostics are known only once the trap closes.
     extra = tuple(d for d in diagnostics if d not in scene.warnings)
     return replace(scene, warnings=scene.warnings + extra) if extra else scene
-
-
-# --------------------------------------------------------------------------
-# 1. Open
-
-
-def _open(source: str | os.PathLike[str] | Usd.Stage, warnings: list[str]) -> tuple:
-    if isinstance(source, Usd.Stage):
-        layer = source.GetRootLayer()
-        loadable = {str(p) for p in source.FindLoadable()}
-        loaded = {str(p) for p in source.GetLoadSet()}
-        unloaded = sorted(loadable - loaded)
-        if unloaded:
-            warnings.append(
-                f"{len(unloaded)} payloads of the given stage are not loaded and were not read "
-                f"(first: <{unloaded[0]}>); load them (stage.Load()) or pass the file path"
-            )
-        return source, layer.identifier, _format_of(layer)
-
-    path = Path(os.fspath(source))
-    if not path.exists():
-        raise UsdInputError("file not found", file=path, hint="check the path")
-    if path.is_dir():
-        raise UsdInputError("is a folder, not a USD file", file=path, hint="give a file path")
-    if path.suffix.lower() not in USD_EXTENSIONS:
-        raise UsdInputError(
-            f"not a USD file extension {path.suffix or '(none)'!r}",
-            file=path,
-            hint=f"give a {', '.join(USD_EXTENSIONS)} file",
-        )
-    try:
-        stage = Usd.Stage.Open(str(path), Usd.Stage.LoadAll)
-    except Exception as exc:  # pxr raises Tf.ErrorException; nothing from it may escape raw
-        where, what = _summarise_tf_error(exc)
-        raise UsdInputError(
-            f"USD cannot open it: {what}",
-            file=path,
-            where=where,
-            hint="fix the file; usdcat or usdview show USD's full diagnostics",
-        ) from None
-    if stage is None:
-        raise UsdInputError("USD cannot open it", file=path, hint="check it is a USD file")
-    return stage, str(path), path.suffix.lower()[1:]
-
-
-def _format_of(layer: Sdf.Layer) -> str:
-    ext = Path(layer.realPath).suffix.lower() if layer.realPath else ""
-    if ext in USD_EXTENSIONS:
-        return ext[1:]
-    # Anonymous (in-memory) layers have no path; their file format says what they are.
-    return layer.GetFileFormat().primaryFileExtension
-
-
-_PXR_NAMESPACE = re.compile(r"pxrInternal_v\w*?__pxrReserved__::")
-_POINTER = re.compile(r"\s*<0x[0-9a-fA-F]+>")
-_INSTANTIATING = re.compile(r"\s*\(instantiating stage on stage @[^@]*@\s*\)")
-_TF_ERROR = re.compile(
-    r"Error in '[^']*' at line \d+ in file [^:]* : '(.*?)'\s*(?=Error in '|\Z)", re.S
-)
-_FILE_LINE = re.compile(r"^(?P<path>.*?):(?P<line>\d+):(?P<col>\d+):\s*")
-
-
-def _clean(text: str) -> str:
-    """One line, without pxr's versioned namespace or memory addresses (not deterministic)."""
-    text = _PXR_NAMESPACE.sub("", text)
-    text = _POINTER.sub("", text)
-    text = _INSTANTIATING.sub("", text)
-    return " ".join(text.split())
-
-
-def _summarise_tf_error(exc: Exception) -> tuple[str | None, str]:
-    """(where, what) from a Tf.ErrorException: its first, most specific, message."""
-    raw = str(exc)
-    messages = [m.strip() for m in _TF_ERROR.findall(raw) if m.strip()]
-    first = messages[0] if messages else (raw.strip() or type(exc).__name__)
-    where = None
-    m = _FILE_LINE.match(first)
-    if m:
-        where = f"line {m['line']}"
-        first = first[m.end() :]
-    return where, _clean(first)
-
-
-@contextmanager
-def _trapped_diagnostics(out: list[str]) -> Iterator[None]:
-    """Collect into ``out`` the warnings and errors USD would print on stderr."""
-    trap_type = getattr(Tf, "DiagnosticTrap", None)
-    if trap_type is None:  # older usd-core: USD prints them itself
-        yield
-        return
-    with trap_type() as trap:
-        try:
-            yield
-        finally:
-            for diag in [*trap.GetErrors(), *trap.GetWarnings()]:
-                # UsdStage::_ReportErrors repeats the composition errors, which
-                # _composition_warnings reports from the stage itself.
-                if diag.sourceFunction.endswith("_ReportErrors"):
-                    continue
-                text = f"USD: {_clean(diag.commentary)}"
-                if text not in out:
-                    out.append(text)
-            trap.Clear()
 
 
 # --------------------------------------------------------------------------
@@ -475,322 +373,6 @@ def _skel_bind_placements(
                     bind = query.GetGeomBindTransform(_DEFAULT) * skel_world
                     out[prim.GetPath()] = np.array(bind, dtype=np.float64)
     return out
-
-
-@dataclass
-class _Part:
-    points: np.ndarray  # (P, 3) float64 world
-    triangles: np.ndarray  # (T, 3) int64 into points
-
-
-class _Notes:
-    """Per-prim findings that become one warning per kind, with a count and the first prim."""
-
-    # kind -> (message with {n}, counts prims rather than faces)
-    _TEXT = {
-        "short_faces": ("dropped {n} faces with fewer than 3 vertices", False),
-        "holes": ("left out {n} faces listed in holeIndices (USD does not draw them)", False),
-        "bad_holes": ("ignored {n} holeIndices entries outside the range of faces", False),
-        "sampled_geometry": (
-            "read {n} Mesh prims at their earliest time sample: their points or topology "
-            "have no default value",
-            True,
-        ),
-        "sampled_xform": (
-            "{n} prims have transforms only as time samples, which USD ignores at the "
-            "default time; author default values",
-            True,
-        ),
-        "bind_placement": (
-            "placed {n} skinned Mesh prims in their UsdSkel bind pose (geomBindTransform x "
-            "Skeleton transform), which differs from their own transform",
-            True,
-        ),
-    }
-
-    def __init__(self) -> None:
-        self._found: dict[str, dict[str, int]] = {}  # kind -> {prim path: amount}
-        # Prims whose xformOps were already checked for time samples: ancestors
-        # are shared by many meshes.
-        self.xform_checked: set[Sdf.Path] = set()
-
-    def add(self, kind: str, path: str, amount: int = 1) -> None:
-        per_prim = self._found.setdefault(kind, {})
-        if self._TEXT[kind][1]:
-            per_prim[path] = 1
-        else:
-            per_prim[path] = per_prim.get(path, 0) + amount
-
-    def lines(self) -> list[str]:
-        out = []
-        for kind, per_prim in self._found.items():
-            first = next(iter(per_prim))
-            where = f"<{first}>" + (
-                f" and {len(per_prim) - 1} more prims" if len(per_prim) > 1 else ""
-            )
-            out.append(f"{self._TEXT[kind][0].format(n=sum(per_prim.values()))} (in {where})")
-        return out
-
-
-def _value(attr: Usd.Attribute, notes: _Notes, path: str) -> object:
-    """The attribute's default value, or its earliest time sample when it has only samples."""
-    value = attr.Get(_DEFAULT)
-    if value is None and attr.GetNumTimeSamples() > 0:
-        notes.add("sampled_geometry", path)
-        value = attr.Get(Usd.TimeCode.EarliestTime())
-    return value
-
-
-def _read_mesh(
-    prim: Usd.Prim,
-    file: str,
-    xforms: UsdGeom.XformCache,
-    bind: np.ndarray | None,
-    notes: _Notes,
-) -> _Part | None:
-    """Read one Mesh prim into world-space points and triangles; None when it has no face."""
-    path = str(prim.GetPath())
-    where = f"<{path}>"
-    mesh = UsdGeom.Mesh(prim)
-    counts = _int_array(_value(mesh.GetFaceVertexCountsAttr(), notes, path))
-    indices = _int_array(_value(mesh.GetFaceVertexIndicesAttr(), notes, path))
-    raw_points = _value(mesh.GetPointsAttr(), notes, path)
-    local = np.asarray(raw_points if raw_points is not None else [], dtype=np.float64)
-    local = local.reshape(-1, 3)
-
-    if counts.size and counts.min() < 0:
-        raise UsdInputError(
-            f"faceVertexCounts has a negative entry ({int(counts.min())})",
-            file=file,
-            where=where,
-            hint="every face needs a vertex count of 0 or more",
-        )
-    total = int(counts.sum())
-    if total != indices.size:
-        raise UsdInputError(
-            f"faceVertexCounts sum to {total} but faceVertexIndices has {indices.size} entries",
-            file=file,
-            where=where,
-            hint="the counts must add up to the number of indices",
-        )
-    if indices.size and (indices.min() < 0 or indices.max() >= local.shape[0]):
-        bad = int(indices.max()) if indices.max() >= local.shape[0] else int(indices.min())
-        raise UsdInputError(
-            f"faceVertexIndices reference point {bad} but the mesh has {local.shape[0]} points",
-            file=file,
-            where=where,
-            hint="every index must be in 0..len(points)-1",
-        )
-
-    keep = counts >= 3
-    n_short = int(np.count_nonzero(~keep))
-    if n_short:
-        notes.add("short_faces", path, n_short)
-    holes = _int_array(mesh.GetHoleIndicesAttr().Get(_DEFAULT))
-    if holes.size:
-        valid = (holes >= 0) & (holes < counts.size)
-        if not valid.all():
-            notes.add("bad_holes", path, int(np.count_nonzero(~valid)))
-        hole_faces = np.unique(holes[valid])
-        n_holes = int(np.count_nonzero(keep[hole_faces]))
-        if n_holes:
-            notes.add("holes", path, n_holes)
-        keep[hole_faces] = False
-    if not keep.any():
-        return None
-
-    matrix = np.array(xforms.GetLocalToWorldTransform(prim), dtype=np.float64)
-    _note_sampled_xforms(prim, notes)
-    if bind is not None:
-        scale = max(1.0, float(np.abs(matrix).max()))
-        if not np.allclose(bind, matrix, rtol=0.0, atol=_BIND_PLACEMENT_TOL * scale):
-            notes.add("bind_placement", path)
-        matrix = bind
-    # Gf matrices act on row vectors: p_world = p @ M[:3, :3] + M[3, :3].
-    world = local @ matrix[:3, :3] + matrix[3, :3]
-    finite = np.isfinite(world).all(axis=1)
-    if not finite.all():
-        first = int(np.flatnonzero(~finite)[0])
-        raise UsdInputError(
-            f"{int(np.count_nonzero(~finite))} of {finite.size} points are NaN or infinite "
-            f"in world space (first: point {first})",
-            file=file,
-            where=where,
-            hint="fix the points or the transforms above the prim",
-        )
-
-    left = mesh.GetOrientationAttr().Get(_DEFAULT) == UsdGeom.Tokens.leftHanded
-    mirrored = bool(np.linalg.det(matrix[:3, :3]) < 0)
-    triangles, _ = triangulate(counts, indices, keep=keep, flip=left != mirrored)
-    return _Part(points=world, triangles=triangles)
-
-
-def _note_sampled_xforms(prim: Usd.Prim, notes: _Notes) -> None:
-    """Report the prim or an ancestor whose xformOps have time samples but no default value."""
-    p = prim
-    while p and not p.IsPseudoRoot() and p.GetPath() not in notes.xform_checked:
-        notes.xform_checked.add(p.GetPath())
-        xf = UsdGeom.Xformable(p)
-        if xf:
-            for op in xf.GetOrderedXformOps():
-                attr = op.GetAttr()
-                if attr.GetNumTimeSamples() > 0 and attr.Get(_DEFAULT) is None:
-                    notes.add("sampled_xform", str(p.GetPath()))
-                    return
-        p = p.GetParent()
-
-
-def _int_array(value: object) -> np.ndarray:
-    if value is None:
-        return np.zeros(0, dtype=np.int64)
-    return np.asarray(value, dtype=np.int64).reshape(-1)
-
-
-def triangulate(
-    counts: np.ndarray,
-    indices: np.ndarray,
-    *,
-    keep: np.ndarray | None = None,
-    flip: bool = False,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Fan-triangulate polygons given as USD face vertex counts and indices.
-
-    Face ``f`` with vertices ``v0 .. v(n-1)`` becomes the ``n - 2`` triangles
-    ``(v0, v(j+1), v(j+2))``, ``j = 0 .. n-3``: exact for convex faces and the
-    same split USD's own renderers make.
-
-    Parameters
-    ----------
-    counts : (F,) int
-        Vertices per face, each >= 0; faces with fewer than 3 give no triangle.
-    indices : (sum(counts),) int
-        Point index of each face vertex, face after face.
-    keep : (F,) bool, optional
-        Faces to triangulate; the others (holes, say) are left out.
-    flip : bool
-        Reverse the winding (left-handed orientation or a mirroring transform).
-
-    Returns
-    -------
-    triangles : (T, 3) int64
-        Point indices, counter-clockwise unless ``flip`` reverses them.
-    face : (T,) int64
-        The face each triangle came from.
-    """
-    counts = np.asarray(counts, dtype=np.int64).reshape(-1)
-    indices = np.asarray(indices, dtype=np.int64).reshape(-1)
-    per_face = np.maximum(counts - 2, 0)
-    if keep is not None:
-        per_face = np.where(keep, per_face, 0)
-    starts = np.cumsum(counts) - counts  # (F,) first index of each face
-    face = np.repeat(np.arange(counts.size, dtype=np.int64), per_face)
-    first_tri = np.cumsum(per_face) - per_face  # (F,) first triangle of each face
-    j = np.arange(face.size, dtype=np.int64) - first_tri[face]
-    s = starts[face]
-    a, b, c = indices[s], indices[s + j + 1], indices[s + j + 2]
-    if flip:
-        b, c = c, b
-    return np.stack([a, b, c], axis=1), face
-
-
-def _materials_and_colors(prims: list[Usd.Prim]) -> tuple[list[str], np.ndarray]:
-    """Per prim the bound material path ("" if none) and RGBA colour (M, 4) float64."""
-    bound, _ = UsdShade.MaterialBindingAPI.ComputeBoundMaterials(prims, UsdShade.Tokens.full)
-    paths: list[str] = []
-    colors = np.ones((len(prims), 4), dtype=np.float64)
-    surface_cache: dict[str, tuple] = {}
-    for i, (prim, material) in enumerate(zip(prims, bound, strict=True)):
-        if not material:
-            material = _largest_subset_material(prim)
-        path = str(material.GetPath()) if material else ""
-        paths.append(path)
-        if path and path not in surface_cache:
-            surface_cache[path] = _surface_constants(material)
-        rgb, opacity = surface_cache[path] if path else (None, None)
-        if rgb is None or opacity is None:
-            dc, do = _display_primvars(prim)
-            rgb = dc if rgb is None else rgb
-            opacity = do if opacity is None else opacity
-        colors[i, :3] = _WHITE if rgb is None else rgb
-        colors[i, 3] = 1.0 if opacity is None else opacity
-    return paths, np.clip(colors, 0.0, 1.0)
-
-
-def _largest_subset_material(prim: Usd.Prim) -> UsdShade.Material:
-    subsets = UsdGeom.Subset.GetGeomSubsets(
-        UsdGeom.Imageable(prim), UsdGeom.Tokens.face, UsdShade.Tokens.materialBind
-    )
-    best, best_n = UsdShade.Material(), -1
-    for subset in subsets:
-        material, _ = UsdShade.MaterialBindingAPI(subset.GetPrim()).ComputeBoundMaterial(
-            UsdShade.Tokens.full
-        )
-        n = len(subset.GetIndicesAttr().Get(_DEFAULT) or [])
-        if material and n > best_n:
-            best, best_n = material, n
-    return best
-
-
-def _surface_constants(material: UsdShade.Material) -> tuple:
-    """(rgb or None, opacity or None) of a UsdPreviewSurface whose inputs are constants."""
-    shader, _, _ = material.ComputeSurfaceSource()
-    if not shader or shader.GetShaderId() != "UsdPreviewSurface":
-        return None, None
-    rgb = _constant_input(shader, "diffuseColor")
-    opacity = _constant_input(shader, "opacity")
-    return (
-        None if rgb is None else tuple(float(x) for x in rgb),
-        None if opacity is None else float(opacity),
-    )
-
-
-def _constant_input(shader: UsdShade.Shader, name: str) -> object:
-    inp = shader.GetInput(name)
-    if not inp:
-        return None
-    # Follow connections to material interface inputs; a connection to a
-    # shader output (a texture) is not a constant.
-    for attr in inp.GetValueProducingAttributes():
-        if UsdShade.Input.IsInput(attr):
-            return attr.Get(_DEFAULT)
-        return None
-    return None
-
-
-def _display_primvars(prim: Usd.Prim) -> tuple:
-    """(rgb or None, opacity or None): first values of displayColor / displayOpacity."""
-    api = UsdGeom.PrimvarsAPI(prim)
-    out = []
-    for name in ("displayColor", "displayOpacity"):
-        pv = api.FindPrimvarWithInheritance(name)
-        value = None
-        if pv and pv.HasAuthoredValue():
-            values = pv.Get(_DEFAULT)
-            if values is not None and len(values):
-                idx = pv.GetIndices(_DEFAULT)
-                first = values[int(idx[0])] if idx is not None and len(idx) else values[0]
-                value = tuple(float(x) for x in first) if name == "displayColor" else float(first)
-        out.append(value)
-    return out[0], out[1]
-
-
-def _texture_warnings(textures: list[Usd.Prim], warnings: list[str]) -> None:
-    missing: dict[str, str] = {}
-    for prim in textures:
-        inp = UsdShade.Shader(prim).GetInput("file")
-        asset = inp.Get(_DEFAULT) if inp else None
-        if not isinstance(asset, Sdf.AssetPath) or not asset.path:
-            continue
-        if "<UDIM>" in asset.path:  # tiles resolve one by one at render time
-            continue
-        if not asset.resolvedPath:
-            missing.setdefault(asset.path, str(prim.GetPath()))
-    if missing:
-        first = sorted(missing)[0]
-        warnings.append(
-            f"{len(missing)} texture files are missing (first: @{first}@ in <{missing[first]}>); "
-            "rigging does not use textures"
-        )
 
 
 def _max_joints(skeletons: list[Usd.Prim]) -> int:

@@ -1,0 +1,226 @@
+"""Map a clip onto a rig and retarget it: the steps after rigging (method 5 and 6).
+
+:func:`animate` takes the rigging stages' products (:class:`~usdrig.rig.build.RigResult`)
+and a clip, puts both in the canonical frame, maps the rig's joints onto the
+clip's (:mod:`usdrig.motion.mapping`), optionally applies a mapping file, and
+retargets the clip (:mod:`usdrig.motion.retarget`).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from usdrig import tolerances
+from usdrig.errors import InputError
+from usdrig.io.clip import Motion
+from usdrig.motion.frame import MotionFrame, motion_frame
+from usdrig.motion.mapping import JointMapping, map_skeletons, tree_centralities
+from usdrig.motion.mapping_file import apply_overrides, read_mapping_file
+from usdrig.motion.retarget import RetargetResult, retarget
+from usdrig.motion.trees import RigFrame, motion_map_tree, motion_subtree, rig_frame, rig_map_tree
+from usdrig.rig.build import RigResult, joint_names
+from usdrig.rig.rigged import Rig
+
+
+@dataclass(frozen=True)
+class Animated:
+    """A clip mapped onto a rig and retargeted."""
+
+    rig: Rig  # the rig the clip drives (re-rooted for the clip, see reroot)
+    mapping: JointMapping
+    motion_frame: MotionFrame
+    rig_frame: RigFrame
+    retargeted: RetargetResult
+    motion_joints: np.ndarray  # (N,) the clip joints the mapping uses
+    mapping_pose: int = -1  # the clip pose the mapping compared positions in (-1: rest)
+    warnings: tuple[str, ...] = ()
+    timings: dict = field(default_factory=dict)
+
+
+def mapping_root(rig: Rig, areas: np.ndarray, positions: np.ndarray, hips: np.ndarray) -> int:
+    """The joint the mapping roots the rig at: a central joint where the clip's hips are.
+
+    The rig's own root is the contact-graph node of highest betweenness (the
+    paper's choice), which on a toy with a big many-part head is the head; the
+    animation skeleton is rooted at its hips. Among the joint tree's central
+    joints (tree betweenness at least half the highest), the one nearest the
+    clip's hips (both skeletons at unit height, ground at 0, centred) roots the
+    mapping: the tree's centre alone was a shoulder part on BrainStem, and its
+    branches to the legs then ran through the chest. Ties: larger area, lower
+    index.
+
+    Parameters
+    ----------
+    positions : (K, 3) the rig's joint pivots, unit height (``rig_map_tree``)
+    hips : (3,) the clip's hips, the same way (``motion_map_tree``)
+    """
+    _deg, bet = tree_centralities(rig.joint_parents)
+    area = np.bincount(rig.component_joint, weights=areas, minlength=rig.n_joints)
+    central = np.flatnonzero(bet >= 0.5 * bet.max()) if bet.max() > 0 else np.arange(rig.n_joints)
+    dist = np.linalg.norm(positions[central] - hips, axis=1)
+    order = np.lexsort((central, -area[central], np.round(dist, 9)))
+    return int(central[order[0]])
+
+
+def reroot(rig: Rig, new_root: int, areas: np.ndarray, centroids: np.ndarray) -> Rig:
+    """The same rig with its tree rooted at joint *new_root*.
+
+    Joints are renumbered parents first (breadth first, children in old index
+    order) and renamed (:func:`usdrig.rig.build.joint_names`). A joint's pivot is
+    where it meets its parent, so along the path from the old root to the new
+    one each joint takes the pivot of the joint that was its child (their
+    meeting point); the new root's pivot is its parts' area-weighted centroid.
+    """
+    k = rig.n_joints
+    if new_root == 0:
+        return rig
+    nbrs: list[list[int]] = [[] for _ in range(k)]
+    for j, p in enumerate(rig.joint_parents.tolist()):
+        if p >= 0:
+            nbrs[j].append(p)
+            nbrs[p].append(j)
+    order, parent_old = [new_root], {new_root: -1}
+    for j in order:
+        for n in sorted(nbrs[j]):
+            if n not in parent_old:
+                parent_old[n] = j
+                order.append(n)
+    new_index = np.empty(k, np.int64)
+    new_index[order] = np.arange(k)
+    parents = np.array(
+        [new_index[parent_old[j]] if parent_old[j] >= 0 else -1 for j in order], np.int64
+    )
+    pivots = rig.joint_positions.copy()
+    # Walk up from the new root to the old one: each joint on the path takes
+    # its old child's pivot (the meeting point of the two).
+    path = [new_root]
+    while rig.joint_parents[path[-1]] >= 0:
+        path.append(int(rig.joint_parents[path[-1]]))
+    for child, above in zip(path[:-1], path[1:], strict=True):
+        pivots[above] = rig.joint_positions[child]
+    sel = rig.component_joint == new_root
+    w = areas[sel]
+    pivots[new_root] = (centroids[sel] * w[:, None]).sum(axis=0) / max(float(w.sum()), 1e-300)
+    component_joint = new_index[rig.component_joint]
+    names = joint_names(rig.model, component_joint, parents, areas)
+    return Rig(
+        model=rig.model,
+        joint_names=tuple(names),
+        joint_parents=parents,
+        joint_positions=pivots[order],
+        component_joint=component_joint,
+        warnings=rig.warnings,
+        info={**rig.info, "mapping_root_joint": rig.joint_names[new_root]},
+    )
+
+
+def low_resolution_tree(rig: Rig, low_labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The low-resolution tree as a quotient of the joint tree.
+
+    Returns ``low_of_joint`` (K,) and ``low_parents`` (L,): low-resolution nodes
+    are numbered in order of their first joint (parents first), and a node's
+    parent is the node of its first joint's parent joint.
+    """
+    k = rig.n_joints
+    label_of_joint = np.full(k, -1, np.int64)
+    label_of_joint[rig.component_joint] = low_labels
+    low_of_joint = np.empty(k, np.int64)
+    number: dict[int, int] = {}
+    parents: list[int] = []
+    for j in range(k):
+        lab = int(label_of_joint[j])
+        if lab not in number:
+            number[lab] = len(number)
+            p = int(rig.joint_parents[j])
+            parents.append(int(low_of_joint[p]) if p >= 0 else -1)
+        low_of_joint[j] = number[lab]
+    return low_of_joint, np.array(parents, np.int64)
+
+
+def animate(
+    details: RigResult,
+    motion: Motion,
+    *,
+    motion_up_axis: str = "auto",
+    root_motion: str = "full",
+    joint_limits: str = "geometry",
+    mapping_file: str | os.PathLike[str] | None = None,
+) -> Animated:
+    """Map *motion* onto the rig of *details* and retarget it.
+
+    Raises
+    ------
+    InputError
+        The clip has no frames; a bad mapping file.
+    """
+    if motion.n_frames == 0:
+        raise InputError(
+            "the clip has no frames, nothing to retarget",
+            file=motion.file or None,
+            hint="use a clip with at least one frame",
+        )
+    t: dict[str, float] = {}
+    t0 = time.perf_counter()
+    areas, centroids = details.samples.area, details.samples.centroid
+    try:
+        frame = motion_frame(motion, motion_up_axis)
+    except ValueError as exc:
+        raise InputError(str(exc), file=motion.file or None, hint="use Y or Z") from exc
+    joints = motion_subtree(motion, frame.hips)
+    as_rigged = rig_map_tree(details.rig, rig_frame(details.rig, centroids, areas))
+    hips = motion_map_tree(motion, frame, joints).positions[0]
+    root = mapping_root(details.rig, areas, as_rigged.positions, hips)
+    rig = reroot(details.rig, root, areas, centroids)
+    rf = rig_frame(rig, centroids, areas, details.samples, details.graph.epsilon_abs)
+    target = rig_map_tree(rig, rf)
+    low_of_joint, low_parents = low_resolution_tree(rig, details.low.labels)
+    comps = [np.flatnonzero(rig.component_joint == j) for j in range(rig.n_joints)]
+    # The mapping compares positions, so the clip's pose matters: its rest pose
+    # can splay the legs (CMU's) where a toy has its arms. Candidates: the
+    # reference pose and MAPPING_POSES frames evenly spread over the clip; the
+    # pose whose best branch costs sum lowest (the clip pose most like the
+    # model's) wins, ties to the earlier.
+    per_joint: dict[str, str] = {}
+    best = None
+    f = motion.n_frames
+    poses = [frame.reference_frame] + [
+        (f - 1) * k // max(tolerances.MAPPING_POSES - 1, 1) for k in range(tolerances.MAPPING_POSES)
+    ]
+    for pose in dict.fromkeys(poses):
+        source = motion_map_tree(motion, replace(frame, reference_frame=pose), joints)
+        candidate = map_skeletons(target, low_of_joint, low_parents, comps, source)
+        total = sum(b.cost for b in candidate.branches)
+        if best is None or total < best[0] - 1e-9:
+            best = (total, pose, candidate, source)
+    _total, mapping_pose, mapping, source = best
+    warnings: list[str] = []
+    if len(motion.skeleton.roots) > 1:
+        warnings.append(
+            f"{motion.file}: the clip has {len(motion.skeleton.roots)} root joints; "
+            f"only the tree of its hips ({len(joints)} of {motion.skeleton.n_joints} joints) "
+            "drives the rig"
+        )
+    if mapping_file is not None:
+        from_file = read_mapping_file(mapping_file, target.names, source.names)
+        mapping = apply_overrides(mapping, from_file.joints)
+        per_joint = from_file.joint_limits
+        warnings.extend(f"{os.fspath(mapping_file)}: {n}" for n in mapping.notes)
+    t["mapping"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    result = retarget(
+        rig,
+        rf,
+        motion,
+        frame,
+        mapping,
+        joints,
+        root_motion=root_motion,
+        joint_limits=joint_limits,
+        limited=[per_joint.get(n, joint_limits) == "geometry" for n in target.names],
+    )
+    t["retarget"] = time.perf_counter() - t0
+    return Animated(rig, mapping, frame, rf, result, joints, mapping_pose, tuple(warnings), t)

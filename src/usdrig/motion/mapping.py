@@ -1,0 +1,378 @@
+"""Joint mapping: which animation joint drives each rig joint (method 5; the paper's 3.4).
+
+Both skeletons are trees over positions in one canonical frame (Y up, facing
++Z, left on +X), scaled to unit height and placed with their ground at 0 and
+their horizontal centre at the origin. Then, as in the paper:
+
+1. A *branch* is the path from the root to one leaf. The rig's high-resolution
+   tree has I branches, its low-resolution tree L, the animation skeleton J.
+2. For every pair (rig branch i, animation branch j) the best order-preserving
+   assignment of nodes is found by dynamic programming on a trellis: node s of
+   the shorter branch maps to node t of the longer, and s + 1 maps to some
+   t' > t. The branch cost Q(i, j) is the sum of the node costs::
+
+       K = a1 K_pos + a2 K_perc + a3 K_deg + a4 K_bet + a5 K_area
+       a = (10.0, 2.0, 0.2, 1.0, 0.5)                      (the paper)
+
+   K_pos is the distance of the two nodes, K_perc the difference of their
+   relative positions along their branches (fraction of branch length, which
+   runs to the leaf's tip: the far end of a rig leaf's geometry, a clip leaf's
+   end site; a toy's one-part leg is a whole leg, not a hip), K_deg
+   and K_bet the differences of their degree and betweenness centralities in
+   their trees, K_area the difference of their shares of the whole: surface
+   area for a rig joint, and for an animation joint (which has no surface) its
+   share of the skeleton's bone length (our reading; the paper does not say).
+   Ours: Q also adds a1 times the distance between the two branches' tips
+   (where the limbs end), so that a toy's short leg, whose joint sits where a
+   human knee would, still goes to a leg and not to an arm; and a penalty when
+   the two tips are not on the same side of the mirror plane (left, right, on it).
+3. Each rig branch keeps the animation branch of lowest Q.
+4. Reduction: each rig branch belongs to the low-resolution branch it shares
+   the most components with; within each low-resolution branch only the
+   mapping of lowest Q is kept, one mapping per limb. (Ours: Q per rig node,
+   since the paper's sum favours the shortest branch of a limb.)
+5. Conflicts near the root (a rig joint on several kept branches, assigned
+   different animation joints): the branch of lowest Q (per node) wins.
+6. Rig joints left unmapped follow their parent. The paper hands their
+   vertices to the nearest mapped ancestor; following the parent rigidly moves
+   every vertex the same way and keeps the joints for an animator.
+
+A rig with more limbs than the animation gets several limbs driven by one
+animation limb (several rig branches pick the same animation branch); extra
+animation limbs drive nothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from usdrig import tolerances
+from usdrig.motion.trees import MapTree
+
+
+@dataclass(frozen=True)
+class BranchMatch:
+    """The mapping of one rig branch: its animation branch and node pairs."""
+
+    rig_leaf: str  # the rig branch's leaf joint
+    motion_leaf: str  # the chosen animation branch's leaf joint
+    cost: float  # Q(i, j)
+    pairs: tuple[tuple[int, int], ...]  # (rig node, animation node) assigned by the DP
+    kept: bool  # survived the reduction to one mapping per low-resolution limb
+    limb: int  # index of its low-resolution branch
+
+
+@dataclass(frozen=True)
+class JointMapping:
+    """Which animation joint drives each rig joint."""
+
+    rig_joints: tuple[str, ...]  # (K,)
+    motion_joints: tuple[str, ...]  # (J,)
+    source: np.ndarray  # (K,) int64 animation joint index per rig joint, -1 = follows its parent
+    origin: tuple[str, ...]  # (K,) "auto", "file" or "" (unmapped)
+    branches: tuple[BranchMatch, ...] = ()
+    notes: tuple[str, ...] = field(default=())
+
+    def __post_init__(self) -> None:
+        k = len(self.rig_joints)
+        if self.source.shape != (k,) or len(self.origin) != k:
+            raise ValueError("JointMapping arrays disagree in length")
+        if k and (self.source.min() < -1 or self.source.max() >= len(self.motion_joints)):
+            raise ValueError("JointMapping source index out of range")
+
+    @property
+    def source_names(self) -> tuple[str, ...]:
+        """(K,) the animation joint driving each rig joint, "" where none."""
+        return tuple(self.motion_joints[s] if s >= 0 else "" for s in self.source.tolist())
+
+    @property
+    def n_mapped(self) -> int:
+        return int((self.source >= 0).sum())
+
+
+# --- trees ------------------------------------------------------------------
+
+
+def children_lists(parents: np.ndarray) -> list[list[int]]:
+    kids: list[list[int]] = [[] for _ in range(parents.shape[0])]
+    for i, p in enumerate(parents.tolist()):
+        if p >= 0:
+            kids[p].append(i)
+    return kids
+
+
+def branches(parents: np.ndarray) -> list[np.ndarray]:
+    """Root-to-leaf paths, leaves in index order (deterministic)."""
+    kids = children_lists(parents)
+    out = []
+    for leaf in range(parents.shape[0]):
+        if kids[leaf]:
+            continue
+        path = [leaf]
+        while parents[path[-1]] >= 0:
+            path.append(int(parents[path[-1]]))
+        out.append(np.array(path[::-1], np.int64))
+    return out
+
+
+def tree_centralities(parents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(degree, betweenness) centralities of a tree, both normalised as networkx does.
+
+    In a tree, the pairs whose path runs through v are those split by removing
+    v: with c_i the sizes of the pieces, ((n - 1)^2 - sum c_i^2) / 2.
+    """
+    n = parents.shape[0]
+    if n < 2:
+        return np.zeros(n), np.zeros(n)
+    deg = np.bincount(parents[parents >= 0], minlength=n).astype(np.float64)
+    deg[1:] += 1.0  # the edge to the parent
+    size = np.ones(n)
+    for i in range(n - 1, 0, -1):
+        size[parents[i]] += size[i]
+    sq = np.zeros(n)
+    for i in range(1, n):
+        sq[parents[i]] += size[i] ** 2
+    sq += (n - size) ** 2  # the piece above v (0 for the root)
+    pairs = ((n - 1) ** 2 - sq) / 2.0
+    norm = (n - 1) * (n - 2) / 2.0
+    bet = pairs / norm if norm > 0 else np.zeros(n)
+    return deg / (n - 1), bet
+
+
+def along(tree: MapTree, path: np.ndarray) -> np.ndarray:
+    """(len(path),) each node's distance from the root along *path*, as a fraction of its length."""
+    p = tree.positions[path]
+    seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    total = cum[-1]
+    if tree.tips is not None:
+        total += float(np.linalg.norm(tree.tips[path[-1]] - p[-1]))
+    return cum / total if total > 0 else np.linspace(0.0, 1.0, len(path))
+
+
+# --- dynamic programming ------------------------------------------------------
+
+
+def match_branch(cost: np.ndarray) -> tuple[float, list[tuple[int, int]]]:
+    """Best strictly increasing assignment of the rows of *cost* to its columns.
+
+    ``cost`` is (n, m) with n <= m: row s goes to column t_s with
+    t_0 < t_1 < ... (the trellis of scan-line stereo matching). Returns the
+    summed cost and the (row, column) pairs.
+    """
+    n, m = cost.shape
+    if n > m:
+        raise ValueError("match_branch needs rows <= columns")
+    inf = np.inf
+    dp = np.full((n, m), inf)
+    dp[0] = cost[0]
+    arg = np.zeros((n, m), np.int64)
+    for s in range(1, n):
+        prev = dp[s - 1]
+        # best[t] = min over t' < t of prev[t'], and where it is
+        best = np.full(m, inf)
+        where = np.zeros(m, np.int64)
+        run = np.minimum.accumulate(prev)
+        best[1:] = run[:-1]
+        idx = np.arange(m)
+        is_new = np.r_[True, prev[1:] < run[:-1]]
+        last = np.maximum.accumulate(np.where(is_new, idx, 0))
+        where[1:] = last[:-1]
+        dp[s] = cost[s] + best
+        arg[s] = where
+    t = int(np.argmin(dp[n - 1]))
+    total = float(dp[n - 1, t])
+    pairs = [(n - 1, t)]
+    for s in range(n - 1, 0, -1):
+        t = int(arg[s, t])
+        pairs.append((s - 1, t))
+    return total, pairs[::-1]
+
+
+# --- the mapping --------------------------------------------------------------
+
+
+def map_skeletons(
+    rig: MapTree,
+    low_of_rig: np.ndarray,
+    low_parents: np.ndarray,
+    rig_components: list[np.ndarray],
+    motion: MapTree,
+    weights: tuple[float, float, float, float, float] = tolerances.MAPPING_WEIGHTS,
+) -> JointMapping:
+    """Map the rig's joints onto the animation skeleton's (method 5).
+
+    Parameters
+    ----------
+    rig : MapTree
+        The high-resolution tree (the rig's joints).
+    low_of_rig : (K,) int
+        The low-resolution node each rig joint belongs to.
+    low_parents : (L,) int
+        The low-resolution tree, parents first.
+    rig_components : list of (n_k,) int arrays
+        The components each rig joint moves (to count what branches share).
+    motion : MapTree
+        The animation skeleton.
+    weights : (a1, ..., a5)
+        Node-cost weights.
+    """
+    a1, a2, a3, a4, a5 = weights
+    r_deg, r_bet = tree_centralities(rig.parents)
+    m_deg, m_bet = tree_centralities(motion.parents)
+    # Branch-independent node costs, (K, J).
+    base = (
+        a1 * np.linalg.norm(rig.positions[:, None, :] - motion.positions[None, :, :], axis=2)
+        + a3 * np.abs(r_deg[:, None] - m_deg[None, :])
+        + a4 * np.abs(r_bet[:, None] - m_bet[None, :])
+        + a5 * np.abs(rig.share[:, None] - motion.share[None, :])
+    )
+    r_side = _sides(rig)
+    m_side = _sides(motion)
+    r_br = branches(rig.parents)
+    m_br = branches(motion.parents)
+    r_along = [along(rig, b) for b in r_br]
+    m_along = [along(motion, b) for b in m_br]
+    best: list[tuple[float, int, list[tuple[int, int]]]] = []
+    for i, rb in enumerate(r_br):
+        choice = (np.inf, -1, [])
+        for j, mb in enumerate(m_br):
+            c = base[np.ix_(rb, mb)] + a2 * np.abs(r_along[i][:, None] - m_along[j][None, :])
+            if len(rb) <= len(mb):
+                q, pairs = match_branch(c)
+                pairs = [(int(rb[s]), int(mb[t])) for s, t in pairs]
+            else:
+                q, pairs = match_branch(c.T)
+                pairs = [(int(rb[t]), int(mb[s])) for s, t in pairs]
+            if rig.tips is not None and motion.tips is not None:
+                # Ours: where the limbs end (a foot on the ground, a hand at the side).
+                q += a1 * float(np.linalg.norm(rig.tips[rb[-1]] - motion.tips[mb[-1]]))
+                # Ours: a whole height of distance for pairing a limb that ends on
+                # one side with one that ends on the other side or on the mirror
+                # plane (a head, a tail, a mech's cockpit); in a walking pose the
+                # feet may cross in depth, so distance alone can pair a right foot
+                # with a left one.
+                if r_side[rb[-1]] != m_side[mb[-1]]:
+                    q += a1 * tolerances.MAPPING_SIDE_PENALTY
+            if q < choice[0] - 1e-12:
+                choice = (q, j, pairs)
+        best.append(choice)
+
+    # Reduction: one mapping per low-resolution branch (limb). Every low branch
+    # holds the low root, so a rig branch's limb is the low branch it shares the
+    # most components with outside the low root. A rig branch that shares none
+    # (the low-resolution graph folded its limb into the root, as it does with
+    # George's arms and head) is grouped with the branches that chose the same
+    # animation branch: one head, one arm per clip arm.
+    low_br = branches(low_parents)
+    root_low = set(
+        np.concatenate([rig_components[k] for k in np.flatnonzero(low_of_rig == 0)]).tolist()
+    )
+    low_members = []
+    for lb in low_br:
+        joints = np.flatnonzero(np.isin(low_of_rig, lb))
+        comps = np.concatenate([rig_components[k] for k in joints]) if len(joints) else []
+        low_members.append(set(np.asarray(comps, np.int64).tolist()) - root_low)
+    limb_of = []
+    for i, rb in enumerate(r_br):
+        comps = set(np.concatenate([rig_components[k] for k in rb]).tolist()) - root_low
+        shared = [len(comps & s) for s in low_members]
+        if shared and max(shared) > 0:
+            limb_of.append(int(np.argmax(shared)))
+        else:
+            limb_of.append(len(low_br) + max(best[i][1], 0))
+
+    # Branches of one limb differ in length (a knee cap's branch stops where the
+    # leg's goes on to the foot), and Q sums over nodes: they are compared by
+    # Q per rig node, or the shortest branch would always win its limb.
+    def rank(i: int) -> tuple[float, int]:
+        return (best[i][0] / len(r_br[i]), i)
+
+    kept = np.zeros(len(r_br), bool)
+    for limb in sorted(set(limb_of)):
+        members = [i for i in range(len(r_br)) if limb_of[i] == limb and best[i][1] >= 0]
+        if members:
+            kept[min(members, key=rank)] = True
+
+    # Winner takes all: assign in order of increasing cost, first assignment stays.
+    order = sorted(np.flatnonzero(kept).tolist(), key=rank)
+    source = np.full(rig.n, -1, np.int64)
+    for i in order:
+        for r, m in best[i][2]:
+            if source[r] < 0:
+                source[r] = m
+    source = _shared_joints(source, [r_br[i] for i in order], [best[i] for i in order], m_br)
+    records = tuple(
+        BranchMatch(
+            rig_leaf=rig.names[int(rb[-1])],
+            motion_leaf=motion.names[int(m_br[best[i][1]][-1])] if best[i][1] >= 0 else "",
+            cost=float(best[i][0]),
+            pairs=tuple(best[i][2]),
+            kept=bool(kept[i]),
+            limb=limb_of[i],
+        )
+        for i, rb in enumerate(r_br)
+    )
+    origin = tuple("auto" if s >= 0 else "" for s in source.tolist())
+    return JointMapping(rig.names, motion.names, source, origin, records)
+
+
+def _sides(tree: MapTree) -> np.ndarray:
+    """(N,) -1, 0 or +1: the side of the mirror plane (x = 0) each node's tip is on."""
+    if tree.sides is not None:
+        return tree.sides.astype(np.float64)
+    x = (tree.tips if tree.tips is not None else tree.positions)[:, 0]
+    return np.where(np.abs(x) > tolerances.MAPPING_SIDE_MARGIN, np.sign(x), 0.0)
+
+
+def _shared_joints(
+    source: np.ndarray,
+    rig_branches: list[np.ndarray],
+    choices: list[tuple[float, int, list[tuple[int, int]]]],
+    motion_branches: list[np.ndarray],
+) -> np.ndarray:
+    """Keep limb joints off rig joints that several limbs share.
+
+    A rig joint on kept branches that go to different animation limbs (a
+    pelvis part above both legs) may only take an animation joint that those
+    limbs share (the clip's hips); otherwise one leg's swing would carry the
+    other leg. Such an assignment moves down each branch that made it, to that
+    branch's next unassigned rig joint, and the shared joint takes the deepest
+    animation joint the limbs share.
+    """
+    source = source.copy()
+    n = source.shape[0]
+    through: list[list[int]] = [[] for _ in range(n)]
+    for b, rb in enumerate(rig_branches):
+        for r in rb.tolist():
+            through[r].append(b)
+    for r in range(n):
+        limbs = {choices[b][1] for b in through[r]}
+        if len(limbs) < 2 or source[r] < 0:
+            continue
+        first = motion_branches[limbs.pop()].tolist()
+        common = set(first)
+        for j in limbs:
+            common &= set(motion_branches[j].tolist())
+        deepest = max((first.index(c), c) for c in common)[1] if common else -1
+        if int(source[r]) in common:
+            continue
+        for b in through[r]:
+            pairs = dict(choices[b][2])
+            m = pairs.get(r)
+            if m is None or m in common:
+                continue
+            rb = rig_branches[b].tolist()
+            for below in rb[rb.index(r) + 1 :]:
+                if source[below] < 0 and below not in pairs:
+                    source[below] = m
+                    break
+                if below in pairs:
+                    break  # the branch's next joint has its own animation joint
+        source[r] = deepest
+    return source
+
+
+# --- mapping files ------------------------------------------------------------

@@ -1,0 +1,286 @@
+"""The two trees the mapping compares, built in one canonical frame.
+
+The mapping (:mod:`usdrig.motion.mapping`) sees the rig and the clip as
+:class:`MapTree` objects: parents first, positions in the canonical frame (Y
+up, facing +Z, left on +X), unit height, ground at 0, centred. This module
+builds both: the rig's from its joints and parts (:func:`rig_frame`,
+:func:`rig_map_tree`), the clip's from a pose of the clip turned by
+:func:`usdrig.motion.frame.motion_frame` (:func:`motion_subtree`,
+:func:`motion_map_tree`). Retargeting reuses the rig's frame and the clip's
+reference pose (:func:`reference_pose`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from usdrig import tolerances
+from usdrig.io.clip import Motion
+from usdrig.motion.frame import MotionFrame, frames_positions, joint_side
+from usdrig.motion.kinematics import rest_world_positions
+from usdrig.rig.attachment import MeetingPairs, meeting_pairs
+from usdrig.rig.rigged import Rig
+from usdrig.rig.sampling import Samples
+
+__all__ = [
+    "MapTree",
+    "RigFrame",
+    "model_to_canonical",
+    "motion_map_tree",
+    "motion_subtree",
+    "reference_pose",
+    "rig_frame",
+    "rig_map_tree",
+]
+
+
+@dataclass(frozen=True)
+class MapTree:
+    """A tree as the mapping sees it: parents first, canonical unit-height positions."""
+
+    names: tuple[str, ...]  # (N,)
+    parents: np.ndarray  # (N,) int64, -1 for the root; parents[i] < i
+    positions: np.ndarray  # (N, 3) canonical frame, unit height, ground at 0
+    share: np.ndarray  # (N,) area share (rig) or bone-length share (animation), sums to 1
+    # (N, 3) where each node's own extent ends (a rig leaf's geometry, a clip
+    # leaf's end site): a branch's length runs to its leaf's tip. None: at the node.
+    tips: np.ndarray | None = None
+    # (N,) -1, 0, +1: the side of the mirror plane each node's limb is on, when
+    # known better than from this pose's tips (a clip's joint names). None: from tips.
+    sides: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        n = len(self.names)
+        if self.parents.shape != (n,) or self.positions.shape != (n, 3) or self.share.shape != (n,):
+            raise ValueError("MapTree arrays disagree in length")
+        if self.tips is not None and self.tips.shape != (n, 3):
+            raise ValueError("MapTree tips must be (N, 3)")
+        if n and (int((self.parents < 0).sum()) != 1 or self.parents[0] >= 0):
+            raise ValueError("a MapTree has one root, first")
+        if n and np.any(self.parents >= np.arange(n)):
+            raise ValueError("MapTree nodes must be ordered parents first")
+
+    @property
+    def n(self) -> int:
+        return len(self.names)
+
+
+def model_to_canonical(up_axis: str) -> np.ndarray:
+    """(3, 3) rotation from the model's frame to Y-up (a Z-up model's +Y becomes -Z)."""
+    if up_axis == "Z":
+        return np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+    return np.eye(3)
+
+
+@dataclass(frozen=True)
+class RigFrame:
+    """The rig in the canonical frame, and what the mapping and retargeting need of it."""
+
+    to_canonical: np.ndarray  # (3, 3) model -> canonical
+    pivots: np.ndarray  # (K, 3) canonical joint pivots
+    centroids: np.ndarray  # (K, 3) canonical area-weighted centroid of each joint's parts
+    area: np.ndarray  # (K,) surface area each joint moves
+    height: float  # model height (canonical Y extent of the geometry)
+    ground: float  # lowest canonical Y of the geometry
+    centre: np.ndarray  # (3,) horizontal bbox centre (y = 0)
+    # Each joint's support points (canonical, rest): its vertices extreme along
+    # 26 directions, enough to find the lowest point of the posed model.
+    support: tuple[np.ndarray, ...] = ()
+    # Each joint's meeting pairs with its parent (canonical, rest; None: nothing
+    # to hold): its turns are limited so that they hold (usdrig.rig.attachment).
+    meeting: tuple[MeetingPairs | None, ...] = ()
+
+
+def rig_frame(
+    rig: Rig,
+    centroids: np.ndarray,
+    areas: np.ndarray,
+    samples: Samples | None = None,
+    contact: float = 0.0,
+) -> RigFrame:
+    """The rig in canonical coordinates.
+
+    Parameters
+    ----------
+    centroids : (C, 3) component centroids, model space
+    areas : (C,) component surface areas
+    samples : the surface samples; with them, each joint's meeting pairs with
+        its parent (joint limits), pairs within *contact* (model units) of the
+        closest one
+    """
+    m = model_to_canonical(rig.model.scene.up_axis)
+    pts = rig.model.scene.points[np.unique(rig.model.scene.triangles)] @ m.T
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    k = rig.n_joints
+    area = np.bincount(rig.component_joint, weights=areas, minlength=k)
+    cen = np.zeros((k, 3))
+    for a in range(3):
+        cen[:, a] = np.bincount(rig.component_joint, weights=areas * centroids[:, a], minlength=k)
+    cen /= np.maximum(area, 1e-300)[:, None]
+    height = float(hi[1] - lo[1]) or float(np.linalg.norm(hi - lo)) or 1.0
+    vj = rig.vertex_joint
+    all_pts = rig.model.scene.points @ m.T
+    support = []
+    for j in range(k):
+        mine = all_pts[vj == j]
+        if mine.shape[0] == 0:
+            support.append(np.zeros((0, 3)))
+            continue
+        pick = np.unique(np.argmax(mine @ _DIRECTIONS.T, axis=0))
+        support.append(mine[pick])
+    meeting: tuple[MeetingPairs | None, ...] = ()
+    if samples is not None:
+        meeting = meeting_pairs(
+            samples.points @ m.T,
+            rig.component_joint[samples.component],
+            rig.joint_parents,
+            contact,
+            tolerances.ATTACHMENT_REACH * height,
+        )
+    return RigFrame(
+        to_canonical=m,
+        pivots=rig.joint_positions @ m.T,
+        centroids=cen @ m.T,
+        area=area,
+        height=height,
+        ground=float(lo[1]),
+        centre=np.array([(lo[0] + hi[0]) / 2, 0.0, (lo[2] + hi[2]) / 2]),
+        support=tuple(support),
+        meeting=meeting,
+    )
+
+
+# The 26 directions of the 3 x 3 x 3 grid around the origin.
+_DIRECTIONS = np.array(
+    [
+        (x, y, z)
+        for x in (-1, 0, 1)
+        for y in (-1, 0, 1)
+        for z in (-1, 0, 1)
+        if (x, y, z) != (0, 0, 0)
+    ],
+    float,
+)
+
+
+def rig_map_tree(rig: Rig, frame: RigFrame) -> MapTree:
+    """The rig's joints as a :class:`MapTree` (unit height, ground at 0, centred)."""
+    origin = frame.centre + np.array([0.0, frame.ground, 0.0])
+    total = float(frame.area.sum()) or 1.0
+    # A joint's parts reach about twice as far from its pivot as their centroid.
+    tips = frame.pivots + 2.0 * (frame.centroids - frame.pivots)
+    return MapTree(
+        names=rig.joint_names,
+        parents=rig.joint_parents,
+        positions=(frame.pivots - origin) / frame.height,
+        share=frame.area / total,
+        tips=(tips - origin) / frame.height,
+    )
+
+
+def motion_subtree(motion: Motion, hips: int | None = None) -> np.ndarray:
+    """(N,) the clip joints the mapping uses, parents first.
+
+    The subtree of the clip's hips (``MotionFrame.hips``): a helper root above
+    them that stays on the ground (Bandai's ``joint_Root``) has no body to
+    drive, and rooting the mapping there would pair the rig's hips with a
+    joint that never moves. Without hips: the largest tree of a forest.
+    """
+    sk = motion.skeleton
+    if hips is not None and 0 <= hips < sk.n_joints:
+        inside = np.zeros(sk.n_joints, bool)
+        inside[hips] = True
+        for j, p in enumerate(sk.parents.tolist()):
+            if p >= 0 and inside[p]:
+                inside[j] = True
+        return np.flatnonzero(inside)
+    roots = sk.roots
+    if len(roots) == 1:
+        return np.arange(sk.n_joints)
+    top = np.arange(sk.n_joints)
+    for j, p in enumerate(sk.parents.tolist()):
+        if p >= 0:
+            top[j] = top[p]
+    sizes = [(int((top == r).sum()), -int(r)) for r in roots]
+    best = int(roots[max(range(len(roots)), key=lambda i: sizes[i])])
+    return np.flatnonzero(top == best)
+
+
+def motion_map_tree(motion: Motion, frame: MotionFrame, joints: np.ndarray) -> MapTree:
+    """The clip's skeleton (the joints *joints*) as a :class:`MapTree`."""
+    sk = motion.skeleton
+    all_pos, ends = reference_pose(motion, frame)
+    # A frame of the clip may face elsewhere than its reference pose: turn the
+    # pose about the up axis so that its own left side is on +X.
+    turn = _face_left_to_x(all_pos[joints], tuple(sk.names[j] for j in joints.tolist()))
+    all_pos, ends = all_pos @ turn.T, ends @ turn.T
+    pos = all_pos[joints]
+    index = -np.ones(sk.n_joints, np.int64)
+    index[joints] = np.arange(len(joints))
+    parents = np.array([index[p] if p >= 0 else -1 for p in sk.parents[joints]], np.int64)
+    # Bone length share: each joint's bones to its children and end sites.
+    length = np.zeros(sk.n_joints)
+    child = np.flatnonzero(sk.parents >= 0)
+    np.add.at(
+        length,
+        sk.parents[child],
+        np.linalg.norm(all_pos[child] - all_pos[sk.parents[child]], axis=1),
+    )
+    ep = sk.end_site_parents
+    np.add.at(length, ep, np.linalg.norm(ends - all_pos[ep], axis=1))
+    share = length[joints]
+    share = share / share.sum() if share.sum() > 0 else np.full(len(joints), 1.0 / len(joints))
+    lo, hi = pos.min(axis=0), pos.max(axis=0)
+    # The ground of this pose: its lowest joint or end site (a frame of a clip
+    # need not stand where the rest pose does).
+    ground = float(lo[1])
+    if sk.end_site_parents.size:
+        ground = min(ground, float(ends[np.isin(sk.end_site_parents, joints), 1].min()))
+    origin = np.array([(lo[0] + hi[0]) / 2, ground, (lo[2] + hi[2]) / 2])
+    height = frame.height if frame.height > 0 else (float(hi[1] - lo[1]) or 1.0)
+    tips = pos.copy()
+    for j, jj in enumerate(joints.tolist()):
+        mine = np.flatnonzero(sk.end_site_parents == jj)
+        if mine.size:
+            tips[j] = ends[mine].mean(axis=0)
+    # Sides from the joint names where they say (a walking pose's feet may pass
+    # under the body), else from this pose's tips.
+    named = np.array([{"L": 1.0, "R": -1.0}.get(joint_side(sk.names[j]), np.nan) for j in joints])
+    tip_x = (tips[:, 0] - origin[0]) / height
+    by_pose = np.where(np.abs(tip_x) > tolerances.MAPPING_SIDE_MARGIN, np.sign(tip_x), 0.0)
+    return MapTree(
+        names=tuple(sk.names[j] for j in joints.tolist()),
+        parents=parents,
+        positions=(pos - origin) / height,
+        share=share,
+        tips=(tips - origin) / height,
+        sides=np.where(np.isnan(named), by_pose, named),
+    )
+
+
+def _face_left_to_x(pos: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
+    """(3, 3) turn about +Y putting the mean of left-named joints on +X of the right-named."""
+    side = np.array([joint_side(n) or "" for n in names])
+    left, right = side == "L", side == "R"
+    if not (left.any() and right.any()):
+        return np.eye(3)
+    d = pos[left].mean(axis=0) - pos[right].mean(axis=0)
+    d[1] = 0.0
+    n = float(np.linalg.norm(d))
+    if n < 1e-12:
+        return np.eye(3)
+    c, s_ = d[0] / n, d[2] / n  # turn by -atan2(z, x) about +Y
+    return np.array([[c, 0.0, s_], [0.0, 1.0, 0.0], [-s_, 0.0, c]])
+
+
+def reference_pose(motion: Motion, frame: MotionFrame) -> tuple[np.ndarray, np.ndarray]:
+    """Joints (J, 3) and end sites (E, 3) of the reference pose, canonical frame."""
+    j = motion.skeleton.n_joints
+    if frame.reference_frame < 0 or motion.n_frames == 0:
+        both = rest_world_positions(motion.skeleton, end_sites=True)
+    else:
+        both = frames_positions(motion, np.array([frame.reference_frame]))[0]
+    both = both @ frame.rotation.T
+    return both[:j], both[j:]

@@ -1,0 +1,236 @@
+"""How far a joint can turn before its parts come apart from its parent's.
+
+A rigid multi-part model can only bend where its parts meet in a way that
+allows it: a part hinged where it touches its parent swings freely about that
+hinge, but a cuff around a leg, a shoe over an ankle or a toy's arm sunk into its
+torso opens at the rim as soon as it swings. Retargeting a human clip onto
+such a toy asks for swings of up to 133 degrees there (the Kenney mini's
+T-pose arms hung down by a walk, its cuffs turned like toes).
+
+For every joint and its parent we keep the *meeting pairs*: the joint's
+surface samples nearest its parent's parts (within the contact distance of the
+closest one) and, for each, its nearest sample of the parent. A turn R of the
+joint about its pivot p moves a child sample c to ``p + R (c - p)``; the pair
+*opens* by ``|p + R (c - p) - q| - |c - q|``. The joint holds while the pairs
+that open least (the ``ATTACHMENT_QUANTILE`` quantile) open by at most
+``ATTACHMENT_TOLERANCE`` of the model's height: a hinge on the contact keeps
+the pairs on its axis closed, a swing about a point away from every contact
+opens them all. A part sliding over its parent (a twist about a sleeve's axis)
+opens its pairs too: the pairs are material points, as in ``rigeval.py``.
+
+:func:`limit_rotations` scales each frame's turn (its rotation angle, the axis
+kept) down to the largest fraction in [0, 1] that holds, in closed form.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from usdrig import tolerances
+from usdrig.core.rotations import axis_angle_matrices, matrix_to_quaternion, mul33
+
+__all__ = ["MeetingPairs", "limit_rotations", "meeting_pairs", "opening"]
+
+# Share of the allowed angle a limited turn takes (see limit_rotations).
+_MARGIN = 0.98
+
+
+@dataclass(frozen=True)
+class MeetingPairs:
+    """Where a joint's parts meet its parent's, in the rig frame (rest pose)."""
+
+    child: np.ndarray  # (n, 3) samples of the joint's parts
+    parent: np.ndarray  # (n, 3) the nearest sample of the parent's parts to each
+    rest: np.ndarray  # (n,) their distance at rest
+
+
+def meeting_pairs(
+    points: np.ndarray,
+    joint_of_point: np.ndarray,
+    parents: np.ndarray,
+    contact: float,
+    reach: float,
+    max_pairs: int | None = None,
+) -> tuple[MeetingPairs | None, ...]:
+    """Meeting pairs of every joint with its parent (None: the root, or nothing within *reach*).
+
+    Parameters
+    ----------
+    points : (S, 3) surface samples
+    joint_of_point : (S,) the joint that moves each sample
+    parents : (K,) parent joint of each joint, -1 for the root
+    contact : the contact distance: a pair is kept if within the closest pair's distance plus this
+    reach : parts farther apart than this have nothing to hold
+    max_pairs : at most this many pairs per joint, evenly spread over the kept ones
+    """
+    if max_pairs is None:
+        max_pairs = tolerances.ATTACHMENT_PAIRS
+    k = parents.shape[0]
+    order = np.argsort(joint_of_point, kind="stable")
+    bounds = np.searchsorted(joint_of_point[order], np.arange(k + 1))
+    mine = [order[bounds[j] : bounds[j + 1]] for j in range(k)]
+    out: list[MeetingPairs | None] = []
+    trees: dict[int, cKDTree] = {}
+    for j in range(k):
+        p = int(parents[j])
+        if p < 0 or mine[j].size == 0 or mine[p].size == 0:
+            out.append(None)
+            continue
+        if p not in trees:
+            trees[p] = cKDTree(points[mine[p]])
+        c = points[mine[j]]
+        d, i = trees[p].query(c)
+        gap = float(d.min())
+        if gap > reach:
+            out.append(None)
+            continue
+        keep = np.flatnonzero(d <= gap + contact)
+        if keep.size > max_pairs:
+            keep = keep[np.linspace(0, keep.size - 1, max_pairs).round().astype(np.int64)]
+        out.append(MeetingPairs(c[keep], points[mine[p]][i[keep]], d[keep]))
+    return tuple(out)
+
+
+def opening(rotations: np.ndarray, pivot: np.ndarray, pairs: MeetingPairs) -> np.ndarray:
+    """(F,) how far the meeting pairs open under each turn: the ATTACHMENT_QUANTILE quantile.
+
+    rotations : (F, 3, 3) the joint's turn relative to its parent (identity at rest)
+    """
+    rel = pairs.child - pivot  # (n, 3)
+    moved = rotations @ rel.T  # (F, 3, n)
+    gap = np.linalg.norm(moved + (pivot - pairs.parent).T[None], axis=1) - pairs.rest  # (F, n)
+    kth = _pairs_to_hold(gap.shape[1]) - 1
+    return np.partition(gap, kth, axis=1)[:, kth]
+
+
+def _pairs_to_hold(n: int) -> int:
+    """How many of n meeting pairs must hold: the ATTACHMENT_QUANTILE quantile, 1 to n."""
+    return min(n - 1, int(tolerances.ATTACHMENT_QUANTILE * (n - 1) + 0.5)) + 1
+
+
+def limit_rotations(
+    parent: np.ndarray,
+    child: np.ndarray,
+    pivot: np.ndarray,
+    pairs: MeetingPairs,
+    tolerance: float,
+    stride: int = 1,
+) -> tuple[np.ndarray, np.ndarray]:
+    """A joint's turns scaled down (angle only) until its meeting pairs open by at most *tolerance*.
+
+    parent, child : (F, 3, 3) world rotations of the parent and of the joint; the
+        turn is ``parent^T child`` (identity at rest)
+
+    Returns the joint's limited (F, 3, 3) world rotations and the (F,) fraction
+    of each turn kept.
+
+    Exact, without iterations. A turn by angle x about the unit axis k takes
+    a = c - p to ``a cos x + (k x a) sin x + k (k.a)(1 - cos x)``; with
+    b = q - p, pair i stays within ``rest_i + tolerance`` while
+    ``A_i sin x + C_i (1 - cos x) >= h_i``, where ``A_i = k.(a x b)``,
+    ``C_i = (k.a)(k.b) - a.b`` and ``h_i = (rest_i^2 - (rest_i + tolerance)^2) / 2 < 0``
+    (it holds at x = 0). With ``R sin(x - d) = A sin x - C cos x`` the first x
+    where it stops holding is where ``sin(x - d) = (h - C) / R`` first comes after
+    x = 0 (never, if the right side is below -1). The turn holds while at least
+    ``m`` pairs do (m from ATTACHMENT_QUANTILE), so it may go as far as the m-th
+    largest of those first angles; a limited turn takes _MARGIN of it.
+
+    With ``stride`` > 1 the angle allowed is found at every stride-th frame
+    (and the last) and interpolated between: a clip's turns change little from
+    one frame to the next at 120 fps (retargeting passes the stride that
+    samples 30 times a second). With ``stride`` 1 every turn returned holds.
+    """
+    f = child.shape[0]
+    keep = np.ones(f)
+    if f == 0:
+        return child, keep
+    a = pairs.child - pivot  # (n, 3)
+    b = pairs.parent - pivot
+    n = a.shape[0]
+    need = _pairs_to_hold(n)
+    aa, ab, bb = (np.einsum("ni,ni->n", x, y) for x, y in ((a, a), (a, b), (b, b)))
+    reach = (pairs.rest + tolerance) ** 2
+    # A pair at distance |a| from the pivot moves by at most 2 |a| sin(x / 2) under a
+    # turn by x: turns smaller than the need-th largest such safe angle hold
+    # whatever their axis, and are told apart by their trace alone.
+    lever = np.sqrt(aa)
+    safe = np.sort(2.0 * np.arcsin(np.minimum(1.0, tolerance / np.maximum(2.0 * lever, 1e-300))))
+    turns = mul33(parent, child, transpose_a=True)
+    trace = turns[:, 0, 0] + turns[:, 1, 1] + turns[:, 2, 2]
+    step = max(1, int(stride))
+    sampled = np.arange(0, f + step - 1, step)
+    sampled[-1] = f - 1  # and the last frame
+    maybe = sampled[trace[sampled] < 1.0 + 2.0 * np.cos(safe[n - need])]
+    if maybe.size == 0:
+        return child, keep
+    # Pair i holds while b.(R a) >= (|a|^2 + |b|^2 - (rest + tolerance)^2) / 2, and
+    # b.(R a) = sum_jk R_jk b_j a_k: one matrix product checks every turn.
+    outer = np.ascontiguousarray((b[:, :, None] * a[:, None, :]).reshape(n, 9).T)
+    norms = 0.5 * (aa + bb - reach)
+    turn = turns[maybe]
+    held = turn.reshape(-1, 9) @ outer >= norms
+    fails = held.sum(axis=1) < need
+    bad = maybe[fails]
+    if bad.size == 0:
+        return child, keep
+    theta = np.arccos(np.clip(0.5 * (trace - 1.0), -1.0, 1.0))  # (F,) in [0, pi]
+    k = _axes(turn[fails])
+    # The per-pair angles in float32: a millionth of a radian is plenty.
+    big_a = (k @ np.cross(a, b).T).astype(np.float32)  # (B, n)
+    big_c = ((k @ a.T) * (k @ b.T) - ab).astype(np.float32)
+    h = (0.5 * (pairs.rest**2 - reach)).astype(np.float32)
+    r = np.sqrt(big_a * big_a + big_c * big_c)
+    d = np.arctan2(big_c, big_a)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = (h - big_c) / r
+    never = ~(u >= -1.0)  # also r == 0: the pair does not move
+    s = np.arcsin(np.clip(u, -1.0, 1.0))
+    two_pi = np.float32(2.0 * np.pi)
+    first = np.float32(np.pi) - s + two_pi * np.floor((-d - s) / two_pi) + d
+    np.maximum(first, 0.0, out=first)
+    first[never] = np.inf
+    allowed = theta[sampled]  # turns that hold may go at least as far as they do
+    at = np.searchsorted(sampled, bad)
+    allowed[at] = np.minimum(
+        theta[bad], _MARGIN * np.sort(first, axis=1)[:, n - need].astype(np.float64)
+    )  # the need-th largest
+    if step > 1:  # (with stride 1 every frame is sampled)
+        allowed = np.interp(np.arange(f), sampled, allowed)
+    lim = np.flatnonzero(theta > allowed)
+    keep[lim] = allowed[lim] / theta[lim]
+    out = child.copy()
+    out[lim] = mul33(parent[lim], _scaled(turns[lim], theta[lim], keep[lim]))
+    return out, keep
+
+
+def _scaled(turns: np.ndarray, theta: np.ndarray, frac: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) rotations by frac * theta about the axes of *turns* (angles theta).
+
+    With K the unit axis's cross-product matrix, R = I + sin(t) K + (1 - cos(t)) K^2,
+    so K sin(t) = (R - R^T) / 2 and K^2 (1 - cos(t)) = (R + R^T) / 2 - I: the
+    scaled turn is I + (sin(ft) / sin(t)) (R - R^T) / 2 + ((1 - cos(ft)) / (1 - cos(t)))
+    ((R + R^T) / 2 - I), no axis needed. Within 0.1 rad of a half turn sin(t) is too
+    small for that; those take their axis from the quaternion.
+    """
+    ang = theta * frac
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ks = np.sin(ang) / np.sin(theta)
+        kk = (1.0 - np.cos(ang)) / (1.0 - np.cos(theta))
+    # = ks (R - R^T) / 2 + kk ((R + R^T) / 2 - I) + I, gathered per term.
+    out = (0.5 * (ks + kk))[:, None, None] * turns
+    out += (0.5 * (kk - ks))[:, None, None] * np.swapaxes(turns, 1, 2)
+    out.reshape(-1, 9)[:, ::4] += (1.0 - kk)[:, None]  # the diagonal
+    near = np.flatnonzero(theta > np.pi - 0.1)
+    if near.size:
+        out[near] = axis_angle_matrices(_axes(turns[near]), ang[near])
+    return out
+
+
+def _axes(turns: np.ndarray) -> np.ndarray:
+    """(N, 3) unit rotation axes of (N, 3, 3) rotations (any unit vector for the identity)."""
+    q = matrix_to_quaternion(turns)  # x, y, z, w; w >= 0
+    v = q[:, :3]
+    return v / np.maximum(np.sqrt(np.einsum("ni,ni->n", v, v)), 1e-300)[:, None]

@@ -1,0 +1,431 @@
+"""Graph clustering by edge collapse (section 3 of the method; the paper's 3.3).
+
+Nodes are contact-graph nodes (components); collapsing edge E_ij merges N_i
+and N_j into one node with centre n = (n_i + n_j) / 2, quadric Q = Q_i + Q_j
+and the union of both nodes' edges. The lowest-cost collapsible edge goes
+first, until no edge is collapsible. The history of collapses is kept, so
+every contact-graph node knows its cluster.
+
+Cost (Au et al. 2008's skeleton-contraction quadric, as the paper uses it)::
+
+    C(E_ij)   = w1 * C_shape + w2 * C_sample
+    C_shape   = F_i(n) + F_j(n),   F_i(p) = p~^T Q_i p~,  p~ = (p, 1)
+    Q_i       = sum over edges (i, k) of K_ik^T K_ik,  K_ik = [ [a]_x | -(a x n_i) ]
+    C_sample  = |n_i - n_j| * (sum over edges (i, k) of |n_i - n_k|
+                               + sum over edges (j, k) of |n_j - n_k|)
+
+with ``a`` the unit direction of edge (i, k). ``C_sample`` sums over both ends
+so that the cost of an edge does not depend on which end is called i (the
+paper's formula names only i).
+
+Collapsibility is a :class:`Criteria` object, because the translated
+criteria are ambiguous (``docs/rigging.md`` gives the readings measured and the
+numbers behind the default). Cycle test (A.2): an edge lies on a cycle of the
+current graph iff it bundles several original edges or its one original edge
+is not a bridge of the contact graph. Contracting an edge keeps every other
+edge's bridge status (in the multigraph sense), so this needs one bridge
+computation on the input, not one per collapse.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass
+
+import networkx as nx
+import numpy as np
+
+from usdrig import tolerances
+
+
+@dataclass(frozen=True)
+class Criteria:
+    """Which edges may collapse (criterion A of the paper, and our additions).
+
+    An edge is collapsible when any enabled test holds.
+    """
+
+    # A.1 "the degree of N_i or N_j is greater than 2": "either" is the literal
+    # reading, "both" the branch-preserving one, "" disables it.
+    branch: str = "both"
+    # A.1 between two nodes on a mirror plane (the spine of a symmetric model:
+    # hips, chest, neck, head) too; False keeps the spine's segments apart.
+    branch_on_plane: bool = True
+    # ...except two nested parts of similar area (at least half the larger's)
+    # whose centres are closer than this fraction of the sum of their
+    # sphere-equivalent radii, e.g. a head's inner and outer shell.
+    nested: float = 0.0
+    cycle: bool = True  # A.2: the edge lies on a cycle
+    min_area: float = 0.0  # A.3: a node's area below this fraction of the total area
+    min_length: float = 0.0  # A.4: edge length below this fraction of the diagonal
+    # Ours: the smaller side of the contact is at least this fraction in
+    # contact with the other (a bolt or plate sitting on its host); 0 disables.
+    attach: float = 0.0
+    # Ours: a mirrored leaf (one neighbour) on a part of the mirror plane, with
+    # at most this fraction of its area, collapses into it despite the
+    # symmetry rule; 0 disables.
+    leaf_ratio: float = 0.0
+    # Ours: a part with two or more neighbours, all of them touching one host
+    # part too (a tuft of hair among others on a head), collapses into that host
+    # when it has at most this fraction of the host's area; 0 disables.
+    satellite: float = 0.0
+
+
+@dataclass(frozen=True)
+class ClusterInput:
+    """A contact graph as the clustering needs it."""
+
+    centres: np.ndarray  # (C, 3) node centres n_i (centroid of the component's samples)
+    areas: np.ndarray  # (C,) surface area per component
+    samples: np.ndarray  # (C,) int surface samples per component
+    edges: np.ndarray  # (E, 2) int64, i < j
+    touch: np.ndarray  # (E, 2) samples of edges[:,0] near edges[:,1], and vice versa
+    diagonal: float  # bounding-box diagonal of the model
+
+    @property
+    def n_nodes(self) -> int:
+        return int(self.centres.shape[0])
+
+
+@dataclass(frozen=True)
+class Clustering:
+    """The result of collapsing: clusters of contact-graph nodes, and how they were made."""
+
+    labels: np.ndarray  # (C,) int64 cluster per contact-graph node, 0..K-1 by smallest member
+    centres: np.ndarray  # (K, 3) collapse centres n of the clusters
+    edges: np.ndarray  # (Ek, 2) int64 cluster adjacency, i < j
+    touch: np.ndarray  # (Ek, 2) summed contact samples across each cluster edge
+    history: np.ndarray  # (M, 2) int64 (kept, absorbed) contact-graph representatives per collapse
+    costs: np.ndarray  # (M,) float64 cost of each collapse
+
+    @property
+    def n_clusters(self) -> int:
+        return int(self.centres.shape[0])
+
+
+def _cross_matrix(a: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) cross-product matrices [a]_x of (N, 3) vectors."""
+    z = np.zeros(a.shape[0])
+    return np.stack(
+        [
+            np.stack([z, -a[:, 2], a[:, 1]], axis=1),
+            np.stack([a[:, 2], z, -a[:, 0]], axis=1),
+            np.stack([-a[:, 1], a[:, 0], z], axis=1),
+        ],
+        axis=1,
+    )
+
+
+def initial_quadrics(centres: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """(C, 4, 4) Q_i = sum over edges (i, k) of K_ik^T K_ik, vectorised over edges."""
+    c = centres.shape[0]
+    q = np.zeros((c, 4, 4))
+    if edges.shape[0] == 0:
+        return q
+    for src, dst in ((edges[:, 0], edges[:, 1]), (edges[:, 1], edges[:, 0])):
+        d = centres[dst] - centres[src]
+        length = np.linalg.norm(d, axis=1)
+        ok = length > 0
+        a = d[ok] / length[ok, None]
+        k = np.concatenate([_cross_matrix(a), -np.cross(a, centres[src[ok]])[:, :, None]], axis=2)
+        np.add.at(q, src[ok], np.einsum("eki,ekj->eij", k, k))
+    return q
+
+
+class _State:
+    """Mutable collapse state; lives only inside :func:`collapse`."""
+
+    def __init__(self, inp: ClusterInput, sides: np.ndarray | None = None) -> None:
+        n = inp.n_nodes
+        self.inp = inp
+        # Bit mask per node of the symmetry sides its members are on (1 centre,
+        # 2 one side, 4 the other; 0 unconstrained).
+        self.side = np.zeros(n, np.int64) if sides is None else sides.astype(np.int64).copy()
+        self.pos = inp.centres.astype(np.float64).copy()
+        self.q = initial_quadrics(inp.centres, inp.edges)
+        self.area = inp.areas.astype(np.float64).copy()
+        self.samples = inp.samples.astype(np.float64).copy()
+        self.total_area = float(inp.areas.sum()) or 1.0
+        self.alive = np.ones(n, bool)
+        self.parent = np.arange(n)
+        # nbr[i][k] = [multiplicity, touch_i, touch_k, n_non_bridge]
+        self.nbr: list[dict[int, list[float]]] = [{} for _ in range(n)]
+        bridges = _bridges(n, inp.edges)
+        for e, (i, j) in enumerate(inp.edges.tolist()):
+            nb = 0.0 if (i, j) in bridges else 1.0
+            self.nbr[i][j] = [1.0, float(inp.touch[e, 0]), float(inp.touch[e, 1]), nb]
+            self.nbr[j][i] = [1.0, float(inp.touch[e, 1]), float(inp.touch[e, 0]), nb]
+        # Original nodes each node is a satellite of (see Criteria.satellite).
+        self.sat_hosts: list[frozenset[int]] = [frozenset()] * n
+        for a in range(n):
+            nbrs = self.nbr[a]
+            if len(nbrs) >= 2:
+                self.sat_hosts[a] = frozenset(
+                    h for h in nbrs if all(k == h or k in self.nbr[h] for k in nbrs)
+                )
+        self.size = np.ones(n, np.int64)
+        self.history: list[tuple[int, int]] = []
+        self.costs: list[float] = []
+        self.xyz: list[tuple[float, float, float]] = [tuple(p) for p in self.pos.tolist()]
+        self._sums: dict[int, float] = {}
+
+    def sum_lengths(self, i: int) -> float:
+        """Sum of node i's edge lengths, cached until i or a neighbour moves."""
+        cached = self._sums.get(i)
+        if cached is None:
+            pi = self.xyz[i]
+            cached = sum(math.dist(pi, self.xyz[k]) for k in self.nbr[i])
+            self._sums[i] = cached
+        return cached
+
+    def cost(self, i: int, j: int, w1: float, w2: float) -> float:
+        # Plain floats: numpy's per-call overhead on 3- and 4-vectors dominated
+        # clustering time (measured: 266 ms of BrainStem's 553 ms of rigging).
+        pi, pj = self.xyz[i], self.xyz[j]
+        m = (0.5 * (pi[0] + pj[0]), 0.5 * (pi[1] + pj[1]), 0.5 * (pi[2] + pj[2]), 1.0)
+        q = self.q[i] + self.q[j]
+        shape = float(np.dot(m, np.dot(q, m)))
+        length = math.dist(pi, pj)
+        return w1 * shape + w2 * length * (self.sum_lengths(i) + self.sum_lengths(j))
+
+    def collapsible(self, i: int, j: int, crit: Criteria) -> bool:
+        di, dj = len(self.nbr[i]), len(self.nbr[j])
+        mask = self.side[i] | self.side[j]
+        if mask in _MIXED_SIDES:
+            # One exception: a mirrored part that is a small leaf on a part of
+            # the plane (an ear or an eye on a head) belongs to it.
+            if crit.leaf_ratio > 0 and mask in (_CENTRE_ONLY | 2, _CENTRE_ONLY | 4):
+                for leaf, host in ((i, j), (j, i)):
+                    if (
+                        self._mirrored_leaf_on_plane(leaf, host)
+                        and self.area[leaf] <= crit.leaf_ratio * self.area[host]
+                    ):
+                        return True
+            return False
+        if crit.satellite > 0:
+            for sat, host in ((i, j), (j, i)):
+                # A node that is still one original part, a satellite of the host
+                # node (by the input graph, so the last tuft still counts once its
+                # neighbours have joined the host).
+                if (
+                    self.size[sat] == 1
+                    and host in self.sat_hosts[sat] | self._absorbed_hosts(sat, host)
+                    and self.area[sat] <= crit.satellite * self.area[host]
+                ):
+                    return True
+        if crit.branch == "both" and di > 2 and dj > 2:
+            if crit.branch_on_plane or mask != _CENTRE_ONLY:
+                return True
+            if crit.nested > 0:
+                small, large = sorted((self.area[i], self.area[j]))
+                r = math.sqrt(small / (4 * math.pi)) + math.sqrt(large / (4 * math.pi))
+                # Shells of one thing are alike in size; a turret on a hull is not.
+                if small >= 0.5 * large and math.dist(self.xyz[i], self.xyz[j]) < crit.nested * r:
+                    return True
+        if crit.branch == "either" and (di > 2 or dj > 2):
+            return True
+        e = self.nbr[i][j]
+        if crit.cycle and (e[0] > 1 or e[3] > 0):
+            return True
+        if crit.min_area > 0 and min(self.area[i], self.area[j]) < crit.min_area * self.total_area:
+            return True
+        if crit.min_length > 0:
+            if np.linalg.norm(self.pos[i] - self.pos[j]) < crit.min_length * self.inp.diagonal:
+                return True
+        if crit.attach > 0:
+            frac = max(e[1] / max(self.samples[i], 1.0), e[2] / max(self.samples[j], 1.0))
+            if frac >= crit.attach:
+                return True
+        return False
+
+    def _absorbed_hosts(self, sat: int, host: int) -> frozenset[int]:
+        """{host} if an original host of *sat* now belongs to node *host*, else empty."""
+        for h in self.sat_hosts[sat]:
+            if self._root(h) == host:
+                return frozenset((host,))
+        return frozenset()
+
+    def _root(self, a: int) -> int:
+        while self.parent[a] != a:
+            a = int(self.parent[a])
+        return a
+
+    def _mirrored_leaf_on_plane(self, leaf: int, host: int) -> bool:
+        return (
+            len(self.nbr[leaf]) == 1
+            and self.side[leaf] in (_SIDE_BITS_A, _SIDE_BITS_B)
+            and bool(self.side[host] & _CENTRE_ONLY)
+            and not self.side[host] & (_SIDE_BITS_A | _SIDE_BITS_B)
+        )
+
+    def merge(self, i: int, j: int, cost: float) -> None:
+        """Merge j into i."""
+        side = self.side[i] | self.side[j]
+        for leaf, host in ((i, j), (j, i)):
+            # An ear absorbed by a head leaves the head a part of the plane.
+            if self._mirrored_leaf_on_plane(leaf, host):
+                side = self.side[host]
+        self.pos[i] = 0.5 * (self.pos[i] + self.pos[j])
+        self.xyz[i] = tuple(self.pos[i].tolist())
+        self.q[i] += self.q[j]
+        self.area[i] += self.area[j]
+        self.samples[i] += self.samples[j]
+        self.size[i] += self.size[j]
+        self.side[i] = side
+        self.nbr[i].pop(j, None)  # preset merges join nodes that need not touch
+        self.nbr[j].pop(i, None)
+        for k, ej in self.nbr[j].items():
+            ek = self.nbr[k].pop(j)
+            if k in self.nbr[i]:
+                ei, eki = self.nbr[i][k], self.nbr[k][i]
+                for t in (0, 1, 2, 3):
+                    ei[t] += ej[t]
+                    eki[t] += ek[t]
+            else:
+                self.nbr[i][k] = ej
+                self.nbr[k][i] = ek
+        self.nbr[j] = {}
+        # i moved and gained edges: its sum and every neighbour's sum change.
+        for k in self.nbr[i]:
+            self._sums.pop(k, None)
+        self._sums.pop(i, None)
+        self._sums.pop(j, None)
+        self.alive[j] = False
+        self.parent[j] = i
+        self.history.append((i, j))
+        self.costs.append(cost)
+
+
+# A cluster may not hold the centre and a side, or both sides, of a mirror-symmetric model.
+_MIXED_SIDES = frozenset({1 | 2, 1 | 4, 2 | 4, 1 | 2 | 4})
+_CENTRE_ONLY = 1
+_SIDE_BITS_A, _SIDE_BITS_B = 2, 4
+
+
+def _bridges(n: int, edges: np.ndarray) -> set[tuple[int, int]]:
+    g = nx.Graph()
+    g.add_nodes_from(range(n))
+    g.add_edges_from(map(tuple, edges.tolist()))
+    return {(min(a, b), max(a, b)) for a, b in nx.bridges(g)}
+
+
+def collapse(
+    inp: ClusterInput,
+    criteria: Criteria,
+    *,
+    w1: float = tolerances.COLLAPSE_W1,
+    w2: float = tolerances.COLLAPSE_W2,
+    start: Clustering | None = None,
+    preset: np.ndarray | None = None,
+    sides: np.ndarray | None = None,
+) -> Clustering:
+    """Collapse collapsible edges, lowest cost first, until none is left.
+
+    Parameters
+    ----------
+    inp : ClusterInput
+        The contact graph: centres (C, 3), areas (C,), samples (C,), edges (E, 2),
+        touch (E, 2).
+    criteria : Criteria
+        Which edges may collapse.
+    w1, w2 : float
+        Weights of the shape and sampling costs (the paper: 1.0 and 0.1).
+    start : Clustering, optional
+        Continue from an earlier clustering of the same input (the
+        low-resolution graph continues from the high-resolution one, so its
+        clusters are unions of high-resolution clusters).
+    preset : (C,) int, optional
+        Nodes with the same non-negative value are merged before any edge
+        collapses (recorded in the history with cost 0): parts the file itself
+        moves as one rigid body.
+    sides : (C,) int, optional
+        Symmetry side bit masks (see :func:`usdrig.rig.symmetry.sides`): no collapse
+        joins the centre of a mirror-symmetric model with one side, or two sides.
+
+    Returns
+    -------
+    Clustering
+    """
+    st = _State(inp, sides)
+    if preset is not None and start is None:
+        for members in _preset_groups(preset):
+            for j in members[1:]:
+                st.merge(int(members[0]), int(j), 0.0)
+    if start is not None:
+        for i, j in start.history.tolist():
+            st.merge(int(i), int(j), 0.0)
+        st.history.clear()
+        st.costs.clear()
+        # Positions replay exactly because merge() is deterministic.
+    scale = inp.diagonal or 1.0
+    # Costs have units of length^2; normalise so that heap ties do not depend on units.
+    norm = 1.0 / (scale * scale)
+    heap: list[tuple[float, int, int]] = []
+    for i in np.flatnonzero(st.alive).tolist():
+        for k in st.nbr[i]:
+            if i < k and st.collapsible(i, k, criteria):
+                heap.append((st.cost(i, k, w1, w2) * norm, i, k))
+    heapq.heapify(heap)
+    while heap:
+        c, i, j = heapq.heappop(heap)
+        if not (st.alive[i] and st.alive[j]) or j not in st.nbr[i]:
+            continue
+        if not st.collapsible(i, j, criteria):
+            continue
+        now = st.cost(i, j, w1, w2) * norm
+        if now > c + 1e-12:  # stale: the neighbourhood moved since it was pushed
+            heapq.heappush(heap, (now, i, j))
+            continue
+        st.merge(i, j, now)
+        for k in sorted(st.nbr[i]):
+            if st.collapsible(i, k, criteria):
+                a, b = (i, k) if i < k else (k, i)
+                heapq.heappush(heap, (st.cost(a, b, w1, w2) * norm, a, b))
+    return _result(st, start)
+
+
+def _preset_groups(preset: np.ndarray) -> list[np.ndarray]:
+    """Members (ascending) of every preset group with two or more nodes, by group value."""
+    nodes = np.flatnonzero(preset >= 0)
+    order = nodes[np.argsort(preset[nodes], kind="stable")]
+    values = preset[order]
+    cuts = np.flatnonzero(np.diff(values)) + 1
+    return [g for g in np.split(order, cuts) if g.size > 1]
+
+
+def _find(parent: np.ndarray) -> np.ndarray:
+    root = parent.copy()
+    while True:
+        nxt = root[root]
+        if np.array_equal(nxt, root):
+            return root
+        root = nxt
+
+
+def _result(st: _State, start: Clustering | None) -> Clustering:
+    root = _find(st.parent)
+    reps = np.flatnonzero(st.alive)  # representatives, in index order = smallest member first
+    rank = -np.ones(st.parent.shape[0], np.int64)
+    rank[reps] = np.arange(reps.size)
+    labels = rank[root]
+    edges, touch = [], []
+    for a in reps.tolist():
+        for b, e in st.nbr[a].items():
+            if a < b:
+                edges.append((rank[a], rank[b]))
+                touch.append((e[1], e[2]))
+    order = np.lexsort(np.array(edges).T[::-1]) if edges else np.zeros(0, np.int64)
+    hist = np.array(st.history, np.int64).reshape(-1, 2)
+    costs = np.array(st.costs, np.float64)
+    if start is not None:
+        hist = np.concatenate([start.history, hist])
+        costs = np.concatenate([start.costs, costs])
+    return Clustering(
+        labels=labels,
+        centres=st.pos[reps].copy(),
+        edges=np.array(edges, np.int64).reshape(-1, 2)[order],
+        touch=np.array(touch, np.float64).reshape(-1, 2)[order],
+        history=hist,
+        costs=costs,
+    )

@@ -1,0 +1,223 @@
+"""Label the triangles of a Scene with component ids: the parts the rig moves.
+
+Two modes:
+
+``islands`` (default)
+    Connected sets of triangles after welding vertices at identical positions.
+    Seams (UV, normal or material breaks) duplicate vertices at one position,
+    so without welding a part falls apart into its seam patches. The weld
+    tolerance is ``tolerances.WELD_RELATIVE`` times the bounding-box diagonal.
+    Islands may cross prims (two meshes that share vertex positions are one
+    part). Two weld methods:
+
+    ``grid`` (default)
+        Positions rounded to a grid of the tolerance, ``round(p / tol)``, equal
+        cells weld. This is the definition the shared test manifest's ``parts``
+        counts and ``rigeval.py``'s part split use, so a rig's components line
+        up with how it is measured.
+    ``distance``
+        Points within the tolerance of each other weld, transitively (a KD-tree
+        radius query). It has no cell boundaries: two points a hair apart on
+        either side of a cell edge still weld, so it is translation invariant.
+        The two differ on one shared model, kenney-blocky's character-a.glb,
+        whose boxes share vertices: there the contact vertices of ``arm-left``
+        and the torso (x = 0.39999986 and 0.40000001) straddle a cell edge,
+        so ``grid`` finds 4 parts and ``distance`` 3. Neither is a good rig of
+        that model: its parts are its glTF nodes (use ``prims``).
+``prims``
+    One component per prim (``Scene.tri_prim``), for models whose parts are
+    separate meshes that touch.
+
+Degenerate triangles (zero area, or repeating a vertex) are kept: they count
+in the triangle total, get a component like any other triangle, and join the
+vertices they have, so a sliver between two islands joins them just as a
+proper triangle would.
+
+Component ids are deterministic: components are numbered in the order of
+their first triangle. ``Model.component_prim`` is the prim holding most of a
+component's triangles, the lowest prim index on a tie.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from usdrig import tolerances
+from usdrig.errors import UsdrigError
+from usdrig.io.scene import Scene
+
+__all__ = ["MODES", "WELD_METHODS", "Model", "split", "weld"]
+
+MODES = ("islands", "prims")
+WELD_METHODS = ("grid", "distance")
+
+
+@dataclass(frozen=True)
+class Model:
+    """A scene split into components: what the rigging method works on."""
+
+    scene: Scene
+    mode: str  # "islands" or "prims"
+    tri_component: np.ndarray  # (T,) int64 component id per triangle, ids 0..C-1
+    component_prim: np.ndarray  # (C,) int64 the prim each component came from
+
+    def __post_init__(self) -> None:
+        if self.tri_component.shape != (self.scene.triangles.shape[0],):
+            raise ValueError("tri_component must have one entry per triangle")
+
+    @property
+    def n_components(self) -> int:
+        return int(self.component_prim.shape[0])
+
+    @property
+    def component_source(self) -> tuple[str, ...]:
+        """(C,) source prim or node path per component."""
+        paths = self.scene.prims.paths
+        return tuple(paths[i] for i in self.component_prim)
+
+    @property
+    def component_material(self) -> tuple[str, ...]:
+        """(C,) material name per component."""
+        mats = self.scene.prims.materials
+        return tuple(mats[i] for i in self.component_prim)
+
+
+def split(scene: Scene, mode: str = "islands", weld_method: str = "grid") -> Model:
+    """Split a scene into components.
+
+    Parameters
+    ----------
+    scene : Scene
+        ``triangles`` (T, 3) into ``points`` (P, 3), ``tri_prim`` (T,).
+    mode : {"islands", "prims"}
+        ``islands``: connected triangles after welding identical positions;
+        ``prims``: one component per prim that has triangles.
+    weld_method : {"grid", "distance"}
+        How ``islands`` welds vertices (see the module docstring).
+
+    Returns
+    -------
+    Model
+        ``tri_component`` (T,) int64 ids 0..C-1 numbered by first triangle,
+        ``component_prim`` (C,) int64 majority prim of each component.
+
+    Raises
+    ------
+    UsdrigError
+        If ``mode`` is not one of :data:`MODES` or ``weld_method`` not one of
+        :data:`WELD_METHODS`.
+    """
+    if weld_method not in WELD_METHODS:
+        raise UsdrigError(
+            f"unknown weld method {weld_method!r}", hint=f"use one of {', '.join(WELD_METHODS)}"
+        )
+    if mode == "islands":
+        labels = _islands(scene.points, scene.triangles, weld_method)
+    elif mode == "prims":
+        labels = scene.tri_prim
+    else:
+        raise UsdrigError(f"unknown component mode {mode!r}", hint=f"use one of {', '.join(MODES)}")
+    tri_component = _number_by_first(labels)
+    n = int(tri_component.max()) + 1 if tri_component.size else 0
+    return Model(
+        scene=scene,
+        mode=mode,
+        tri_component=tri_component,
+        component_prim=_majority(tri_component, scene.tri_prim, n),
+    )
+
+
+def weld(points: np.ndarray, tol: float, method: str = "distance") -> np.ndarray:
+    """Group points that weld at tolerance ``tol``.
+
+    Parameters
+    ----------
+    points : (P, 3) float
+        Positions.
+    tol : float
+        Absolute weld distance; 0 welds exactly identical positions only.
+    method : {"distance", "grid"}
+        ``distance``: points within ``tol`` of each other, transitively;
+        ``grid``: points in the same cell of ``round(p / tol)``.
+
+    Returns
+    -------
+    (P,) int64
+        Group id per point; equal ids mean welded. Ids are 0..G-1 in no
+        particular order.
+    """
+    if points.shape[0] == 0:
+        return np.zeros(0, dtype=np.int64)
+    if method == "grid" and tol > 0:
+        # + 0.0 turns -0.0 into 0.0 after rounding, so both land in one cell.
+        _, cell = _unique_rows(np.round(points / tol) + 0.0)
+        return cell
+    unique, exact = _unique_rows(points)
+    if tol <= 0 or unique.shape[0] < 2:
+        return exact.astype(np.int64)
+    pairs = cKDTree(unique).query_pairs(tol, output_type="ndarray")
+    if pairs.shape[0] == 0:
+        return exact.astype(np.int64)
+    n = unique.shape[0]
+    graph = coo_matrix((np.ones(pairs.shape[0], np.int8), (pairs[:, 0], pairs[:, 1])), (n, n))
+    _, group = connected_components(graph, directed=False)
+    return group[exact].astype(np.int64)
+
+
+def _unique_rows(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(U, 3) distinct rows and (P,) int64 row of each point (a faster ``np.unique(axis=0)``)."""
+    order = np.lexsort(points.T[::-1])
+    ordered = points[order]
+    # Comparing values (not bytes) makes -0.0 and 0.0 one position.
+    new = np.r_[True, (ordered[1:] != ordered[:-1]).any(axis=1)]
+    rank = np.cumsum(new) - 1
+    inverse = np.empty(points.shape[0], dtype=np.int64)
+    inverse[order] = rank
+    return ordered[new], inverse
+
+
+def _islands(points: np.ndarray, triangles: np.ndarray, weld_method: str) -> np.ndarray:
+    """(T,) island label per triangle, labels in no particular order."""
+    if triangles.shape[0] == 0:
+        return np.zeros(0, dtype=np.int64)
+    used, corner = np.unique(triangles, return_inverse=True)
+    lo, hi = points[used].min(axis=0), points[used].max(axis=0)
+    tol = tolerances.WELD_RELATIVE * float(np.linalg.norm(hi - lo))
+    group = weld(points[used], tol, weld_method)
+    v = group[corner.reshape(-1, 3)]
+    n = int(group.max()) + 1
+    # Two edges per triangle connect all three corners.
+    rows = np.concatenate([v[:, 0], v[:, 1]])
+    cols = np.concatenate([v[:, 1], v[:, 2]])
+    graph = coo_matrix((np.ones(rows.shape[0], np.int8), (rows, cols)), (n, n))
+    _, label = connected_components(graph, directed=False)
+    return label[v[:, 0]].astype(np.int64)
+
+
+def _number_by_first(labels: np.ndarray) -> np.ndarray:
+    """(T,) labels renumbered 0..C-1 in the order of their first occurrence."""
+    if labels.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    unique, first, inverse = np.unique(labels, return_index=True, return_inverse=True)
+    rank = np.empty(unique.shape[0], dtype=np.int64)
+    rank[np.argsort(first)] = np.arange(unique.shape[0])
+    return rank[inverse.reshape(-1)]
+
+
+def _majority(tri_component: np.ndarray, tri_prim: np.ndarray, n: int) -> np.ndarray:
+    """(C,) the prim holding most triangles of each component, lowest index on ties."""
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    n_prims = int(tri_prim.max()) + 1
+    keys, counts = np.unique(tri_component * n_prims + tri_prim, return_counts=True)
+    comp, prim = np.divmod(keys, n_prims)
+    # Sort by component, then most triangles first, then lowest prim.
+    order = np.lexsort((prim, -counts, comp))
+    comp, prim = comp[order], prim[order]
+    first = np.flatnonzero(np.r_[True, comp[1:] != comp[:-1]])
+    return prim[first].astype(np.int64)

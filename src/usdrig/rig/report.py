@@ -1,0 +1,94 @@
+"""``usdrig inspect``: what a model file holds, as one JSON-able dict."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from usdrig.io import load_scene
+from usdrig.rig.components import split
+
+
+def inspect_model(
+    path: str | os.PathLike[str], mode: str = "islands", *, graph: bool = False
+) -> dict:
+    """Facts about the model at *path*: format, axes, units, counts, bbox, warnings.
+
+    Keys always present: ``file``, ``format``, ``up_axis``, ``meters_per_unit``,
+    ``triangles``, ``points``, ``components``, ``component_mode``, ``prims``,
+    ``bbox_min``, ``bbox_max``, ``bbox_size``, ``warnings``, plus whatever the
+    reader reports about meshes, skins and animations already in the file
+    (under ``file_contents``). With *graph*, ``graph`` holds the contact graph's
+    nodes, contact and proximity edges and pieces before repair.
+    """
+    scene = load_scene(path)
+    model = split(scene, mode)
+    lo, hi = scene.bbox
+    counts = np.bincount(model.tri_component, minlength=model.n_components)
+    rep = {
+        "file": str(path),
+        "format": scene.format,
+        "up_axis": scene.up_axis,
+        "meters_per_unit": scene.meters_per_unit,
+        "triangles": int(scene.triangles.shape[0]),
+        "points": int(scene.points.shape[0]),
+        "component_mode": mode,
+        "components": model.n_components,
+        "component_triangles": {
+            "min": int(counts.min()) if counts.size else 0,
+            "median": float(np.median(counts)) if counts.size else 0.0,
+            "max": int(counts.max()) if counts.size else 0,
+        },
+        "prims": len(scene.prims.paths),
+        "bbox_min": [round(float(v), 6) for v in lo],
+        "bbox_max": [round(float(v), 6) for v in hi],
+        "bbox_size": [round(float(v), 6) for v in hi - lo],
+        "file_contents": dict(sorted(scene.info.items())),
+        "warnings": list(scene.warnings),
+    }
+    if graph:
+        from usdrig.rig.contact import contact_graph, graph_report
+        from usdrig.rig.sampling import sample_components
+
+        g = contact_graph(model, sample_components(model))
+        rep["graph"] = graph_report(g)
+        rep["warnings"].extend(g.warnings)
+    return rep
+
+
+def format_report(rep: dict) -> str:
+    """The human-readable form of :func:`inspect_model`'s dict."""
+    unit = rep["meters_per_unit"]
+    lines = [
+        f"{rep['file']}",
+        f"  format          {rep['format']}",
+        f"  up axis         {rep['up_axis']}",
+        f"  metres per unit {unit:g}",
+        f"  triangles       {rep['triangles']}",
+        f"  components      {rep['components']} ({rep['component_mode']}; "
+        f"triangles per component min {rep['component_triangles']['min']}, "
+        f"median {rep['component_triangles']['median']:g}, "
+        f"max {rep['component_triangles']['max']})",
+        f"  prims           {rep['prims']}",
+        "  bbox            min " + _vec(rep["bbox_min"]) + "  max " + _vec(rep["bbox_max"]),
+        "  size            " + _vec(rep["bbox_size"]),
+    ]
+    width = max([15, *map(len, rep["file_contents"])])
+    for k, v in rep["file_contents"].items():
+        lines.append(f"  {k:<{width}} {v}")
+    if "graph" in rep:
+        g = rep["graph"]
+        lines.append(
+            f"  contact graph   {g['nodes']} nodes, {g['contact_edges']} contact edges, "
+            f"{g['proximity_edges']} proximity edges, {g['pieces_before_repair']} pieces before "
+            f"repair (epsilon {g['epsilon']['relative']:.2%} of the diagonal, "
+            f"{g['samples']} samples)"
+        )
+    lines.append(f"  warnings        {len(rep['warnings'])}")
+    lines.extend(f"    - {w}" for w in rep["warnings"])
+    return "\n".join(lines)
+
+
+def _vec(v: list[float]) -> str:
+    return "(" + ", ".join(f"{x:.4g}" for x in v) + ")"

@@ -1,0 +1,70 @@
+"""The rig of a multi-component model: a joint tree and a rigid binding of components.
+
+This is what the rigging stages produce (contact graph -> clusters -> tree ->
+skin) and what :mod:`usdrig.usd.rig_stage` writes as UsdSkel.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from usdrig.rig.components import Model
+
+
+@dataclass(frozen=True)
+class Rig:
+    """A skeleton over a model's components, every component bound to one joint."""
+
+    model: Model
+    joint_names: tuple[str, ...]  # (K,) unique, valid USD identifiers
+    joint_parents: np.ndarray  # (K,) int64, -1 for the root; parents before children
+    joint_positions: np.ndarray  # (K, 3) float64 pivot of each joint, model space (bind pose)
+    component_joint: np.ndarray  # (C,) int64 the joint that moves each component
+    warnings: tuple[str, ...] = ()
+    # Facts for reports (counts, parameters, timings); JSON-able values.
+    info: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        k = len(self.joint_names)
+        if self.joint_parents.shape != (k,) or self.joint_positions.shape != (k, 3):
+            raise ValueError("Rig joint arrays disagree in length")
+        if k and np.any(self.joint_parents >= np.arange(k)):
+            raise ValueError("Rig joints must be ordered parents first")
+        if k and int((self.joint_parents < 0).sum()) != 1:
+            raise ValueError("a Rig has exactly one root joint")
+        if self.component_joint.shape != (self.model.n_components,):
+            raise ValueError("component_joint must have one entry per component")
+        if self.component_joint.size and (
+            self.component_joint.min() < 0 or self.component_joint.max() >= k
+        ):
+            raise ValueError("component_joint out of range of the joints")
+        if len(set(self.joint_names)) != k:
+            raise ValueError("Rig joint names must be unique")
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.joint_names)
+
+    @property
+    def vertex_joint(self) -> np.ndarray:
+        """(P,) int64 joint of every point used by a triangle (-1 for unused points)."""
+        scene = self.model.scene
+        out = np.full(scene.points.shape[0], -1, np.int64)
+        tri_joint = self.component_joint[self.model.tri_component]
+        out[scene.triangles] = tri_joint[:, None]
+        return out
+
+
+def rest_translations(rig: Rig) -> np.ndarray:
+    """(K, 3) float64 rest translation of every joint relative to its parent's pivot.
+
+    Roots are relative to the Skeleton (model space), so theirs is their position.
+    """
+    pos = rig.joint_positions
+    parents = rig.joint_parents
+    out = pos.copy()
+    has_parent = parents >= 0
+    out[has_parent] -= pos[parents[has_parent]]
+    return out

@@ -1,0 +1,147 @@
+"""Stage hygiene: every stage usdrig writes is created and saved one way.
+
+A stage gets its up axis, metres per unit, default prim, time-code metadata and a
+``creator`` entry in ``customLayerData`` (the convention of NVIDIA's
+usd-exchange). It is saved atomically: exported to a temporary file beside the
+target, then renamed over it, so a failure leaves no partial file and leaves an
+existing output untouched.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from pxr import Sdf, Usd, UsdGeom
+
+from usdrig.core.version import __version__
+from usdrig.errors import OutputError
+
+USD_EXTENSIONS = (".usda", ".usdc", ".usd")
+
+
+@dataclass(frozen=True)
+class StageSettings:
+    """Stage-level metadata authored on every stage usdrig writes."""
+
+    up_axis: str = "Y"  # "Y" or "Z"
+    meters_per_unit: float = 1.0
+    time_codes_per_second: float | None = None  # None: static stage, no time metadata
+    start_time_code: float | None = None
+    end_time_code: float | None = None
+    comment: str = ""
+
+
+def check_output_path(path: str | os.PathLike[str]) -> Path:
+    """Validate an output path's extension and folder before any work is done."""
+    p = Path(path)
+    if p.suffix.lower() not in USD_EXTENSIONS:
+        raise OutputError(
+            f"unknown output extension {p.suffix!r}",
+            file=p,
+            hint="use .usda (text), .usdc (binary) or .usd (binary)",
+        )
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise OutputError("output folder does not exist", file=p, hint=f"create {parent} first")
+    return p
+
+
+def create_stage(settings: StageSettings, default_prim: str) -> Usd.Stage:
+    """An in-memory stage with usdrig's stage metadata; the caller defines *default_prim*.
+
+    The root layer is anonymous; :func:`save_stage` exports it to its target.
+    """
+    stage = Usd.Stage.CreateInMemory()
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y if settings.up_axis == "Y" else UsdGeom.Tokens.z)
+    UsdGeom.SetStageMetersPerUnit(stage, float(settings.meters_per_unit))
+    layer = stage.GetRootLayer()
+    if settings.time_codes_per_second is not None:
+        stage.SetTimeCodesPerSecond(float(settings.time_codes_per_second))
+        stage.SetFramesPerSecond(float(settings.time_codes_per_second))
+        stage.SetStartTimeCode(float(settings.start_time_code or 0.0))
+        stage.SetEndTimeCode(float(settings.end_time_code or 0.0))
+    layer.customLayerData = {"creator": f"usdrig {__version__}"}
+    if settings.comment:
+        layer.comment = settings.comment
+    layer.defaultPrim = default_prim
+    return stage
+
+
+def save_stage(stage: Usd.Stage, path: str | os.PathLike[str]) -> Path:
+    """Export *stage*'s root layer to *path* atomically; return the path.
+
+    The format follows the extension (``.usda`` text; ``.usdc`` and ``.usd``
+    binary crate). The temporary file keeps the extension so that Sdf picks the
+    same file format, and sits in the target folder so the rename is atomic.
+    """
+    target = check_output_path(path)
+    fd, tmp = tempfile.mkstemp(
+        prefix=f".{target.stem}.", suffix=target.suffix, dir=target.parent or "."
+    )
+    os.close(fd)
+    try:
+        # Only the generic .usd format takes a "format" argument (text or crate).
+        args = {"format": "usdc"} if target.suffix.lower() == ".usd" else {}
+        layer = stage.GetRootLayer()
+        if target.suffix.lower() != ".usda":
+            layer = canonical_layer(layer)
+        ok = layer.Export(tmp, args=args)
+        if not ok:
+            raise OutputError("USD could not write the file", file=target)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, target)
+    except OutputError:
+        _remove_quietly(tmp)
+        raise
+    except Exception as exc:  # an Sdf/Tf error or an OS error mid-write
+        _remove_quietly(tmp)
+        raise OutputError(f"writing failed: {exc}", file=target) from exc
+    return target
+
+
+def canonical_layer(layer: Sdf.Layer) -> Sdf.Layer:
+    """A copy of *layer* rebuilt from its text, so that a crate file of it is reproducible.
+
+    The crate writer orders specs as they sit in the layer's hash table, whose
+    order follows the history of edits (and of the process). Parsing the text
+    form inserts the specs in text order, which is the same in every process:
+    measured on Leela's rig, crate bytes differed between PYTHONHASHSEED values
+    before this and agree after.
+    """
+    copy = Sdf.Layer.CreateAnonymous(".usda")
+    if not copy.ImportFromString(layer.ExportToString()):
+        raise OutputError("USD could not re-read its own text export", file=layer.identifier)
+    return copy
+
+
+def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
+    """Write *text* (UTF-8) to *path* through a temporary file in the same folder."""
+    target = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=target.suffix, dir=target.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write(text)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, target)
+    except OSError as exc:
+        _remove_quietly(tmp)
+        raise OutputError(f"writing failed: {exc}", file=target) from exc
+    return target
+
+
+def _remove_quietly(path: str) -> None:
+    try:
+        os.unlink(path)
+    except OSError:
+        pass
+
+
+def new_layer_prim(layer: Sdf.Layer, path: str, type_name: str) -> Sdf.PrimSpec:
+    """Define a prim spec of *type_name* at *path* in *layer* (parents as plain defs)."""
+    spec = Sdf.CreatePrimInLayer(layer, path)
+    spec.specifier = Sdf.SpecifierDef
+    spec.typeName = type_name
+    return spec

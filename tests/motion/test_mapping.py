@@ -1,0 +1,234 @@
+"""Joint mapping (usdrig.motion.mapping): the trellis DP, centralities, branches, files."""
+
+from __future__ import annotations
+
+import itertools
+import json
+
+import networkx as nx
+import numpy as np
+import pytest
+
+from usdrig.errors import InputError
+from usdrig.motion.mapping import (
+    JointMapping,
+    branches,
+    map_skeletons,
+    match_branch,
+    tree_centralities,
+)
+from usdrig.motion.mapping_file import apply_overrides, mapping_to_json, read_mapping_file
+from usdrig.motion.trees import MapTree
+
+
+def brute_force(cost: np.ndarray) -> float:
+    n, m = cost.shape
+    return min(
+        sum(cost[s, t] for s, t in enumerate(cols)) for cols in itertools.combinations(range(m), n)
+    )
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (1, 5), (3, 3), (3, 6), (4, 7), (5, 5)])
+def test_match_branch_equals_brute_force(shape: tuple[int, int]) -> None:
+    rng = np.random.default_rng(sum(shape))
+    for _ in range(20):
+        cost = rng.random(shape)
+        total, pairs = match_branch(cost)
+        assert total == pytest.approx(brute_force(cost))
+        rows = [s for s, _ in pairs]
+        cols = [t for _, t in pairs]
+        assert rows == list(range(shape[0]))
+        assert all(b > a for a, b in zip(cols[:-1], cols[1:], strict=True))  # strictly increasing
+        assert total == pytest.approx(sum(cost[s, t] for s, t in pairs))
+
+
+def test_match_branch_needs_rows_le_columns() -> None:
+    with pytest.raises(ValueError):
+        match_branch(np.zeros((3, 2)))
+
+
+def random_tree(n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return np.array([-1] + [int(rng.integers(0, i)) for i in range(1, n)], np.int64)
+
+
+@pytest.mark.parametrize("n", [2, 3, 7, 20])
+def test_tree_centralities_match_networkx(n: int) -> None:
+    parents = random_tree(n, n)
+    g = nx.Graph()
+    g.add_nodes_from(range(n))
+    g.add_edges_from((i, int(p)) for i, p in enumerate(parents) if p >= 0)
+    deg, bet = tree_centralities(parents)
+    ref_deg = nx.degree_centrality(g)
+    ref_bet = nx.betweenness_centrality(g, normalized=True)
+    np.testing.assert_allclose(deg, [ref_deg[i] for i in range(n)], atol=1e-12)
+    np.testing.assert_allclose(bet, [ref_bet[i] for i in range(n)], atol=1e-12)
+
+
+def test_branches_are_root_to_leaf_paths() -> None:
+    parents = np.array([-1, 0, 1, 0, 3, 3], np.int64)
+    got = [b.tolist() for b in branches(parents)]
+    assert got == [[0, 1, 2], [0, 3, 4], [0, 3, 5]]
+
+
+def biped(scale: float = 1.0, arm_joints: int = 2) -> MapTree:
+    """A stick biped, unit height: hips, spine, head, two arms, two legs."""
+    names = ["hips", "spine", "head"]
+    parents = [-1, 0, 1]
+    pos = [[0, 0.5, 0], [0, 0.75, 0], [0, 0.95, 0]]
+    for side, x in (("L", 1.0), ("R", -1.0)):
+        prev = 1
+        for k in range(arm_joints):
+            names.append(f"arm{k}{side}")
+            parents.append(prev)
+            prev = len(names) - 1
+            pos.append([x * (0.15 + 0.3 * (k + 1) / arm_joints), 0.78, 0])
+        names.append(f"thigh{side}")
+        parents.append(0)
+        pos.append([x * 0.1, 0.45, 0])
+        names.append(f"foot{side}")
+        parents.append(len(names) - 2)
+        pos.append([x * 0.1, 0.05, 0.02])
+    n = len(names)
+    return MapTree(
+        tuple(names),
+        np.array(parents, np.int64),
+        np.array(pos, float) * scale,
+        np.full(n, 1.0 / n),
+    )
+
+
+def one_limb_per_joint(tree: MapTree) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+    """Low-resolution tree equal to the high one, one component per joint."""
+    n = tree.n
+    return np.arange(n), tree.parents.copy(), [np.array([i]) for i in range(n)]
+
+
+def test_same_skeleton_maps_onto_itself() -> None:
+    a = biped()
+    low, low_parents, comps = one_limb_per_joint(a)
+    m = map_skeletons(a, low, low_parents, comps, biped())
+    assert m.source_names == a.names
+    assert m.n_mapped == a.n
+
+
+def test_left_limbs_go_to_left_limbs_with_more_clip_joints() -> None:
+    rig = biped(arm_joints=1)
+    clip = biped(arm_joints=3)
+    low, low_parents, comps = one_limb_per_joint(rig)
+    m = map_skeletons(rig, low, low_parents, comps, clip)
+    got = dict(zip(m.rig_joints, m.source_names, strict=True))
+    assert got["hips"] == "hips"
+    assert got["arm0L"].endswith("L") and got["arm0L"].startswith("arm")
+    assert got["arm0R"].endswith("R")
+    assert got["footL"] == "footL" and got["footR"] == "footR"
+
+
+def test_extra_rig_limbs_share_a_clip_limb() -> None:
+    """Four legs on a two-legged clip: every leg is driven, two per clip leg."""
+    clip = biped()
+    names = ["body"]
+    parents = [-1]
+    pos = [[0, 0.5, 0]]
+    for x, z in ((1, 1), (-1, 1), (1, -1), (-1, -1)):
+        names += [f"leg{x}{z}", f"paw{x}{z}"]
+        parents += [0, len(names) - 2]
+        pos += [[0.1 * x, 0.45, 0.2 * z], [0.1 * x, 0.05, 0.2 * z]]
+    rig = MapTree(tuple(names), np.array(parents), np.array(pos, float), np.full(9, 1 / 9))
+    low, low_parents, comps = one_limb_per_joint(rig)
+    m = map_skeletons(rig, low, low_parents, comps, clip)
+    got = dict(zip(m.rig_joints, m.source_names, strict=True))
+    for x in (1, -1):
+        side = "L" if x > 0 else "R"
+        for z in (1, -1):
+            assert got[f"paw{x}{z}"] == f"foot{side}"
+
+
+def test_reduction_keeps_one_mapping_per_low_resolution_limb() -> None:
+    """Two rig fingers in one low-resolution limb: only the cheaper is mapped."""
+    clip = biped()
+    rig = MapTree(
+        ("body", "f1", "f2"),
+        np.array([-1, 0, 0]),
+        np.array([[0, 0.5, 0], [0.1, 0.05, 0.02], [0.12, 0.3, 0.0]]),
+        np.full(3, 1 / 3),
+    )
+    m = map_skeletons(
+        rig,
+        np.array([0, 1, 1]),
+        np.array([-1, 0]),
+        [np.array([0]), np.array([1]), np.array([2])],
+        clip,
+    )
+    kept = [b for b in m.branches if b.kept]
+    assert len(kept) == 1
+    assert (m.source[1] >= 0) != (m.source[2] >= 0)
+
+
+def test_mapping_file_round_trip_and_override(tmp_path) -> None:
+    a = biped()
+    low, low_parents, comps = one_limb_per_joint(a)
+    m = map_skeletons(a, low, low_parents, comps, biped())
+    path = tmp_path / "map.json"
+    path.write_text(mapping_to_json(m, model="m.glb", motion="c.bvh"))
+    doc = json.loads(path.read_text())
+    assert doc["joints"]["footL"] == "footL"
+    back = apply_overrides(m, read_mapping_file(path, a.names, m.motion_joints).joints)
+    np.testing.assert_array_equal(back.source, m.source)
+    assert set(back.origin) == {"file"} and back.notes == ()
+    doc["joints"] = {"footL": "footR", "head": ""}
+    path.write_text(json.dumps(doc))
+    edited = apply_overrides(m, read_mapping_file(path, a.names, m.motion_joints).joints)
+    got = dict(zip(edited.rig_joints, edited.source_names, strict=True))
+    assert got["footL"] == "footR" and got["head"] == "" and got["footR"] == "footR"
+    assert len(edited.notes) == 1 and "2 of" in edited.notes[0]
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("{", "not JSON"),
+        ('{"format": "other"}', "not a usdrig mapping file"),
+        ('{"format": "usdrig-mapping", "version": 9, "joints": {}}', "version 9"),
+        ('{"format": "usdrig-mapping", "version": 1, "joints": []}', '"joints" must be'),
+        ('{"format": "usdrig-mapping", "version": 1, "joints": {"nope": ""}}', "'nope' is not"),
+        ('{"format": "usdrig-mapping", "version": 1, "joints": {"hips": "x"}}', "'x' is not"),
+        (
+            '{"format": "usdrig-mapping", "version": 1, "joints": {}, "joint_limits": []}',
+            '"joint_limits" must be',
+        ),
+        (
+            '{"format": "usdrig-mapping", "version": 1, "joints": {}, '
+            '"joint_limits": {"nope": "none"}}',
+            "'nope' is not",
+        ),
+        (
+            '{"format": "usdrig-mapping", "version": 1, "joints": {}, '
+            '"joint_limits": {"hips": "soft"}}',
+            "'soft' is not geometry or none",
+        ),
+    ],
+)
+def test_bad_mapping_files(tmp_path, text: str, message: str) -> None:
+    path = tmp_path / "bad.json"
+    path.write_text(text)
+    with pytest.raises(InputError, match=message) as err:
+        read_mapping_file(path, ("hips", "spine"), ("hips", "spine"))
+    assert str(path) in err.value.one_line()
+
+
+def test_joint_limits_in_mapping_files(tmp_path) -> None:
+    path = tmp_path / "map.json"
+    path.write_text('{"format": "usdrig-mapping", "version": 1, "joints": {}}')
+    assert read_mapping_file(path, ("hips",), ("hips",)).joint_limits == {}
+    path.write_text(
+        '{"format": "usdrig-mapping", "version": 1, "joints": {}, '
+        '"joint_limits": {"hips": "none", "spine": "geometry"}}'
+    )
+    got = read_mapping_file(path, ("hips", "spine"), ("hips",)).joint_limits
+    assert got == {"hips": "none", "spine": "geometry"}
+
+
+def test_mapping_arrays_checked() -> None:
+    with pytest.raises(ValueError):
+        JointMapping(("a",), ("x",), np.array([1]), ("auto",))

@@ -1,0 +1,193 @@
+"""Retargeting (usdrig.motion.retarget and .animate) on the demo robot and the shared clips."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from usdrig import demo
+from usdrig.io import load_motion, load_scene
+from usdrig.motion.animate import animate, low_resolution_tree
+from usdrig.motion.frame import joint_side, reference_positions
+from usdrig.motion.kinematics import world_positions
+from usdrig.motion.retarget import _limb_joints, _span_start
+from usdrig.rig.build import rig_model
+from usdrig.rig.components import split
+
+
+@pytest.fixture(scope="module")
+def robot(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("robot")
+    glb, bvh = demo.write_demo_inputs(folder)
+    details = rig_model(split(load_scene(glb), "islands"))
+    return details, load_motion(bvh)
+
+
+def bone_vectors_agree(an, motion, details) -> tuple[float, int]:
+    """Largest angle (degrees) between a mapped rig joint's bone and the clip's.
+
+    Over limb joints with one child (one bone vector, which the retargeting
+    matches exactly; with several it fits them all at once, as well as the two
+    skeletons' proportions allow; trunk joints take the clip's rotation change
+    and keep the model's posture).
+    """
+    rig = an.rig
+    n_kids = np.bincount(rig.joint_parents[1:], minlength=rig.n_joints)
+    src = an.motion_joints[np.maximum(an.mapping.source, 0)]
+    pos = world_positions(motion) @ an.motion_frame.rotation.T
+    w_pos = an.retargeted.world_positions
+    worst, checked = 0.0, 0
+    for c in range(1, rig.n_joints):
+        p = int(rig.joint_parents[c])
+        if an.mapping.source[c] < 0 or an.mapping.source[p] < 0 or src[c] == src[p]:
+            continue
+        if n_kids[p] != 1 or joint_side(motion.skeleton.names[src[p]]) is None:
+            continue  # several bones, or a trunk joint (rotation change only)
+        sk = motion.skeleton
+        a = int(src[c])
+        while a >= 0 and a != src[p]:
+            a = int(sk.parents[a])
+        if a != src[p]:
+            continue  # the child's clip joint does not descend from the parent's
+        # A joint standing for a chain of clip limb joints points along the
+        # whole chain, from its first limb joint (retarget._span_start).
+        gp = int(rig.joint_parents[p])
+        limb = _limb_joints(
+            sk, reference_positions(motion, an.motion_frame), an.motion_frame.height
+        )
+        start = _span_start(int(src[p]), int(src[gp]) if gp >= 0 else -1, sk.parents, limb)
+        ours = w_pos[:, c] - w_pos[:, p]
+        theirs = pos[:, src[c]] - pos[:, start]
+        cos = np.einsum("fi,fi->f", ours, theirs) / (
+            np.linalg.norm(ours, axis=1) * np.linalg.norm(theirs, axis=1)
+        )
+        worst = max(worst, float(np.degrees(np.arccos(np.clip(cos, -1, 1))).max()))
+        checked += 1
+    return worst, checked
+
+
+def test_demo_walk_bones_follow_the_clip(robot) -> None:
+    details, motion = robot
+    an = animate(details, motion)
+    assert an.mapping.n_mapped >= an.rig.n_joints // 2
+    # A mapped joint's bone to a mapped child points where the clip's bone does.
+    worst, checked = bone_vectors_agree(an, motion, details)
+    assert checked >= 6 and worst < 1.0
+    anim = an.retargeted.animation
+    assert anim.n_frames == motion.n_frames and anim.fps == pytest.approx(motion.fps)
+    np.testing.assert_allclose(np.linalg.norm(anim.rotations, axis=-1), 1.0, atol=1e-9)
+    # Consecutive quaternions on one hemisphere (short interpolation).
+    assert (np.einsum("fki,fki->fk", anim.rotations[1:], anim.rotations[:-1]) > 0).all()
+
+
+def test_children_stay_at_their_rest_offset(robot) -> None:
+    details, motion = robot
+    an = animate(details, motion)
+    rig = an.rig
+    r, p = an.retargeted.world_rotations, an.retargeted.world_positions
+    piv = an.rig_frame.pivots
+    for c in range(1, rig.n_joints):
+        q = int(rig.joint_parents[c])
+        expect = p[:, q] + np.einsum("fij,j->fi", r[:, q], piv[c] - piv[q])
+        np.testing.assert_allclose(p[:, c], expect, atol=1e-9)
+
+
+@pytest.mark.parametrize("mode", ["full", "in-place", "none"])
+def test_root_motion_modes(robot, mode: str) -> None:
+    details, motion = robot
+    an = animate(details, motion, root_motion=mode)
+    root = an.retargeted.world_positions[:, 0]
+    travel = root - root[0]
+    if mode == "none":
+        np.testing.assert_allclose(travel, 0.0, atol=1e-12)
+    elif mode == "in-place":
+        np.testing.assert_allclose(travel[:, [0, 2]], 0.0, atol=1e-12)
+    else:
+        # Horizontally the root travels as the clip's does, scaled (vertically the
+        # feet-on-the-ground correction decides, see the next test).
+        clip_root = world_positions(motion)[:, an.motion_joints[an.mapping.source[0]]]
+        clip_travel = (clip_root - clip_root[0]) @ an.motion_frame.rotation.T
+        np.testing.assert_allclose(
+            travel[:, [0, 2]], clip_travel[:, [0, 2]] * an.retargeted.scale, atol=1e-9
+        )
+
+
+@pytest.mark.parametrize("mode", ["full", "in-place"])
+def test_feet_stay_on_the_ground(robot, mode: str) -> None:
+    """The posed model's lowest vertex is where the clip's lowest point is, scaled."""
+    details, motion = robot
+    an = animate(details, motion, root_motion=mode)
+    rig, rf = an.rig, an.rig_frame
+    vj = rig.vertex_joint
+    pts = rig.model.scene.points[vj >= 0] @ rf.to_canonical.T
+    j = vj[vj >= 0]
+    r, p = an.retargeted.world_rotations, an.retargeted.world_positions
+    lowest = np.array(
+        [
+            (np.einsum("nij,nj->ni", r[f, j], pts - rf.pivots[j]) + p[f, j])[:, 1].min()
+            for f in range(motion.n_frames)
+        ]
+    )
+    clip = world_positions(motion, end_sites=True) @ an.motion_frame.rotation.T
+    clip_low = clip[..., 1].min(axis=1)
+    target = rf.ground + an.retargeted.scale * (clip_low - np.percentile(clip_low, 5))
+    np.testing.assert_allclose(lowest, target, atol=0.005 * rf.height)
+
+
+def test_low_resolution_tree_is_a_quotient(robot) -> None:
+    details, _ = robot
+    rig = details.rig
+    low_of, low_parents = low_resolution_tree(rig, details.low.labels)
+    assert low_parents[0] == -1 and (low_parents[1:] >= 0).all()
+    assert (low_parents < np.arange(len(low_parents))).all()
+    for node in range(1, len(low_parents)):
+        first = int(np.flatnonzero(low_of == node)[0])
+        assert low_parents[node] == low_of[rig.joint_parents[first]]
+    # Every joint's components are in one low-resolution cluster.
+    for j in range(rig.n_joints):
+        labels = details.low.labels[rig.component_joint == j]
+        assert len(set(labels.tolist())) == 1
+
+
+def test_clip_units_do_not_matter(robot) -> None:
+    """The same walk in units 100 times smaller retargets to the same animation."""
+    from dataclasses import replace
+
+    from usdrig.io.clip import POSITION_CHANNELS
+
+    details, motion = robot
+    sk = motion.skeleton
+    small = replace(sk, offsets=sk.offsets / 100.0, end_site_offsets=sk.end_site_offsets / 100.0)
+    data = motion.data.copy()
+    for j, names in enumerate(motion.channels):
+        for k, name in enumerate(names):
+            if name in POSITION_CHANNELS:
+                data[:, motion.channel_start[j] + k] /= 100.0
+    scaled = replace(motion, skeleton=small, data=data)
+    a = animate(details, motion).retargeted
+    b = animate(details, scaled).retargeted
+    assert b.scale == pytest.approx(a.scale * 100.0)
+    np.testing.assert_allclose(b.world_rotations, a.world_rotations, atol=1e-9)
+    np.testing.assert_allclose(b.world_positions, a.world_positions, atol=1e-9)
+
+
+def test_matrix_to_quaternion_matches_scipy() -> None:
+    """Random rotations, half-turns and near half-turns (w ~ 0), compared as abs(dot)."""
+    from scipy.spatial.transform import Rotation
+
+    from usdrig.core.rotations import matrix_to_quaternion
+
+    rng = np.random.default_rng(7)
+    axes = rng.normal(size=(200, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    rots = [
+        Rotation.random(500, random_state=3),
+        Rotation.from_rotvec(np.pi * axes),
+        Rotation.from_rotvec((np.pi - 1e-7) * axes),
+        Rotation.from_matrix(np.stack([np.eye(3), np.diag([1.0, -1, -1]), np.diag([-1.0, 1, -1])])),
+    ]
+    for r in rots:
+        q = matrix_to_quaternion(r.as_matrix())
+        np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
+        dot = np.abs(np.einsum("ni,ni->n", q, r.as_quat()))
+        np.testing.assert_allclose(dot, 1.0, atol=1e-9)

@@ -1,0 +1,157 @@
+"""Edge collapse: quadrics, costs, criteria, history; tree extraction and pivots."""
+
+from __future__ import annotations
+
+import networkx as nx
+import numpy as np
+import pytest
+
+from usdrig.rig.clustering import ClusterInput, Criteria, collapse, initial_quadrics
+from usdrig.rig.tree import betweenness, build_tree
+
+
+def make_input(centres, edges, touch=None) -> ClusterInput:
+    centres = np.asarray(centres, float)
+    edges = np.asarray(edges, np.int64).reshape(-1, 2)
+    n = centres.shape[0]
+    return ClusterInput(
+        centres=centres,
+        areas=np.ones(n),
+        samples=np.full(n, 100),
+        edges=edges,
+        touch=np.full((edges.shape[0], 2), 10.0) if touch is None else np.asarray(touch, float),
+        diagonal=float(np.linalg.norm(np.ptp(centres, axis=0))) or 1.0,
+    )
+
+
+def test_quadric_is_squared_distance_to_edge_lines() -> None:
+    centres = np.array([[0.0, 0, 0], [1, 0, 0], [0, 2, 0]])
+    edges = np.array([[0, 1], [0, 2]])
+    q = initial_quadrics(centres, edges)
+    p = np.array([0.3, -0.7, 0.5])
+    pt = np.append(p, 1.0)
+    # Node 0 has lines along x and along y through the origin.
+    d2_x = p[1] ** 2 + p[2] ** 2
+    d2_y = p[0] ** 2 + p[2] ** 2
+    assert pt @ q[0] @ pt == pytest.approx(d2_x + d2_y)
+
+
+def test_cycle_criterion_turns_a_ring_with_a_tail_into_a_tree() -> None:
+    # A square ring 0-1-2-3 with a tail 3-4-5.
+    centres = [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 2, 0], [0, 3, 0]]
+    edges = [[0, 1], [1, 2], [2, 3], [0, 3], [3, 4], [4, 5]]
+    res = collapse(make_input(centres, edges), Criteria(branch="", cycle=True))
+    # In the multigraph sense the whole ring is one 2-edge-connected block: one node.
+    assert res.n_clusters == 3
+    assert len(set(res.labels[:4].tolist())) == 1
+    assert res.labels[4] != res.labels[5]
+    g = nx.Graph(res.edges.tolist())
+    assert nx.is_tree(g)
+    assert res.history.shape == (3, 2)
+    assert np.all(np.diff(res.costs) >= -1e-12) or res.costs.size == 3
+
+
+def test_literal_either_reading_destroys_branching() -> None:
+    # A star: centre 0 with three arms of two nodes each.
+    centres = [[0, 0, 0], [1, 0, 0], [2, 0, 0], [-1, 0, 0], [-2, 0, 0], [0, 1, 0], [0, 2, 0]]
+    edges = [[0, 1], [1, 2], [0, 3], [3, 4], [0, 5], [5, 6]]
+    inp = make_input(centres, edges)
+    either = collapse(inp, Criteria(branch="either", cycle=True))
+    both = collapse(inp, Criteria(branch="both", cycle=True))
+    assert both.n_clusters == 7  # no two junctions touch, no cycles: nothing collapses
+    assert either.n_clusters < 7
+    assert max(dict(nx.Graph(either.edges.tolist()).degree()).values(), default=0) <= 2
+
+
+def test_attach_merges_a_part_mostly_in_contact() -> None:
+    centres = [[0, 0, 0], [1, 0, 0], [2, 0, 0]]
+    edges = [[0, 1], [1, 2]]
+    touch = [[90, 5], [2, 3]]  # 90 of node 0's 100 samples touch node 1
+    res = collapse(make_input(centres, edges, touch), Criteria(branch="", cycle=False, attach=0.5))
+    assert res.labels.tolist() == [0, 0, 1]
+
+
+def test_satellites_join_their_host() -> None:
+    """Three tufts in a row on a head, each touching the head: all join it.
+
+    A finger chain on a palm (only its base touches the palm) stays, and so
+    does a part too large for its host.
+    """
+    from dataclasses import replace
+
+    # 0 head; 1-2-3 tufts, each touching the head; 4 palm, 5-6 a finger chain
+    # (only 5 touches the palm); 7 a big part touching the head and tuft 3.
+    centres = [
+        [0, 0, 0],
+        [1, 1, 0],
+        [0, 1, 0],
+        [-1, 1, 0],
+        [3, 0, 0],
+        [4, 0, 0],
+        [5, 0, 0],
+        [-2, 0, 0],
+    ]
+    edges = [[0, 1], [0, 2], [0, 3], [1, 2], [2, 3], [0, 4], [4, 5], [5, 6], [0, 7], [3, 7]]
+    inp = make_input(centres, edges)
+    areas = np.array([10.0, 0.5, 0.9, 0.5, 3.0, 0.2, 0.2, 6.0])
+    inp = replace(inp, areas=areas)
+    res = collapse(inp, Criteria(branch="", cycle=False, satellite=0.1))
+    labels = res.labels.tolist()
+    assert labels[1] == labels[2] == labels[3] == labels[0]  # tufts merged into the head
+    assert len({labels[0], labels[4], labels[5], labels[6], labels[7]}) == 5
+    off = collapse(inp, Criteria(branch="", cycle=False))
+    assert off.n_clusters == 8
+
+
+def test_low_resolution_continues_from_high_resolution() -> None:
+    centres = [[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0], [3.1, 0, 0]]
+    edges = [[0, 1], [1, 2], [2, 3], [3, 4]]
+    inp = make_input(centres, edges)
+    high = collapse(inp, Criteria(branch="both", cycle=True))
+    low = collapse(inp, Criteria(branch="both", cycle=True, min_length=0.1), start=high)
+    assert high.n_clusters == 5
+    assert low.n_clusters == 4
+    # Nested: nodes together at high resolution stay together at low resolution.
+    for a in range(5):
+        for b in range(5):
+            if high.labels[a] == high.labels[b]:
+                assert low.labels[a] == low.labels[b]
+    assert low.history.shape[0] == high.history.shape[0] + 1
+
+
+def test_collapse_is_deterministic() -> None:
+    rng = np.random.default_rng(3)
+    g = nx.random_labeled_tree(60, seed=3)
+    g.add_edges_from([(0, 7), (3, 20), (11, 40), (25, 26), (50, 59)])
+    inp = make_input(rng.random((60, 3)), sorted(tuple(sorted(e)) for e in g.edges()))
+    a = collapse(inp, Criteria(branch="both", cycle=True))
+    b = collapse(inp, Criteria(branch="both", cycle=True))
+    assert np.array_equal(a.labels, b.labels) and np.array_equal(a.history, b.history)
+    assert 1 < a.n_clusters < 60
+    assert nx.is_tree(nx.Graph(a.edges.tolist()))
+
+
+def test_betweenness_matches_networkx() -> None:
+    g = nx.random_geometric_graph(120, 0.2, seed=5)
+    g = nx.convert_node_labels_to_integers(g.subgraph(max(nx.connected_components(g), key=len)))
+    pos = np.array([g.nodes[i]["pos"] for i in g])
+    e = np.array(sorted(tuple(sorted(x)) for x in g.edges()))
+    length = np.linalg.norm(pos[e[:, 0]] - pos[e[:, 1]], axis=1)
+    for u, v in g.edges():
+        g[u][v]["w"] = float(np.linalg.norm(pos[u] - pos[v]))
+    ref = nx.betweenness_centrality(g, weight="w", normalized=False)
+    ours = betweenness(len(pos), e, length)
+    np.testing.assert_allclose(ours, 2 * np.array([ref[i] for i in range(len(pos))]), atol=1e-9)
+
+
+def test_tree_pivots_sit_where_clusters_meet() -> None:
+    # Three components in a row; clusters {0}, {1, 2}.
+    labels = np.array([0, 1, 1])
+    edges = np.array([[0, 1], [1, 2]])
+    meet = np.array([[0.5, 0, 0], [1.5, 0, 0]])
+    centres = np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0]])
+    tree = build_tree(labels, 2, edges, meet, np.array([10.0, 10.0]), centres, np.ones(3))
+    assert tree.parents.tolist() == [-1, 0]
+    assert tree.root_node == 1  # the middle node lies between the others
+    assert tree.order[0] == 1  # its cluster is the root
+    np.testing.assert_allclose(tree.pivots[1], [0.5, 0, 0])  # not the centroid of {0}

@@ -1,0 +1,249 @@
+"""The rigging pipeline (``usdrig.rig.build.rig_model``): structure that holds for any criteria.
+
+The collapse criteria decide how many joints a model gets; these tests check
+what every sensible choice must keep: every joint moves a part, the joint
+tree follows the contact graph, clusters are unions of whole components,
+pivots sit where parts meet, the same input gives the same rig, and a single
+shell is refused with a reason.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import networkx as nx
+import numpy as np
+import pytest
+
+from conftest import load_benchmark
+from usdrig.demo import write_demo_inputs
+from usdrig.errors import InputError
+from usdrig.io import load_scene
+from usdrig.rig.build import RigOptions, RigResult, rig_model
+from usdrig.rig.clustering import Criteria
+from usdrig.rig.components import Model, split
+from usdrig.rig.contact import contact_graph
+from usdrig.rig.sampling import sample_components
+
+bench = load_benchmark("bench_contact")
+
+# Nothing collapses: every component is its own joint, whatever the defaults are.
+NO_COLLAPSE = replace(
+    RigOptions(), high=Criteria(branch="", cycle=False, attach=0.0), prim_groups=False
+)
+
+TRACTOR = "usd-mini-car-kit/assets/vehicles/tractor/asset/tractorFullAsset.usda"
+# (id, path under meshes/, component mode)
+SHARED = (
+    ("Leela", "quaternius-mech/Leela.glb", "islands"),
+    ("kenney-platformer", "kenney-platformer/character.glb", "islands"),
+    ("kenney-mini", "kenney-mini/character-male-a.glb", "islands"),
+    ("RobotExpressive", "robot-expressive/RobotExpressive.glb", "islands"),
+    ("BrainStem", "brainstem/BrainStem.glb", "islands"),
+    ("tractor-prims", TRACTOR, "prims"),
+)
+
+
+def boxes(lo, hi) -> Model:
+    return bench.boxes_model(np.asarray(lo, float), np.asarray(hi, float))
+
+
+def demo_model(tmp_path: Path) -> Model:
+    robot, _ = write_demo_inputs(tmp_path)
+    return split(load_scene(robot))
+
+
+# -- refusal ------------------------------------------------------------------------------
+
+
+def test_a_single_component_is_refused_with_the_reason() -> None:
+    with pytest.raises(InputError) as exc:
+        rig_model(boxes([[0, 0, 0]], [[1, 1, 1]]))
+    msg = exc.value.one_line()
+    assert exc.value.exit_code == 2
+    assert "found 1 component" in msg and "several" in msg
+    assert "<boxes>" in msg  # names the file
+    assert "\n" not in msg
+
+
+# -- pivots -------------------------------------------------------------------------------
+
+
+def test_child_pivot_lies_on_the_shared_face() -> None:
+    # A unit cube and a smaller box on its +x face; the shared patch is
+    # x = 1, y and z in [0.2, 0.8].
+    model = boxes([[0, 0, 0], [1, 0.2, 0.2]], [[1, 1, 1], [2, 0.8, 0.8]])
+    res = rig_model(model, NO_COLLAPSE)
+    rig = res.rig
+    assert rig.n_joints == 2
+    (child,) = np.flatnonzero(rig.joint_parents >= 0)
+    pivot = rig.joint_positions[child]
+    eps = res.graph.epsilon_abs
+    assert abs(pivot[0] - 1.0) <= eps
+    assert np.all((pivot[1:] >= 0.2 - eps) & (pivot[1:] <= 0.8 + eps))
+    # Not at either box's centre.
+    for centre in ([0.5, 0.5, 0.5], [1.5, 0.5, 0.5]):
+        assert np.linalg.norm(pivot - centre) > 0.4
+
+
+def test_pivots_of_a_chain_lie_on_the_faces_between_neighbours() -> None:
+    n = 5
+    lo = np.c_[np.arange(n), np.zeros(n), np.zeros(n)].astype(float)
+    res = rig_model(boxes(lo, lo + 1), NO_COLLAPSE)
+    rig = res.rig
+    assert rig.n_joints == n
+    box_of_joint = np.empty(n, np.int64)
+    box_of_joint[rig.component_joint] = np.arange(n)  # components are the boxes, in order
+    for k in np.flatnonzero(rig.joint_parents >= 0):
+        a, b = box_of_joint[k], box_of_joint[rig.joint_parents[k]]
+        assert abs(a - b) == 1  # a joint's parent is a box it touches
+        face = max(a, b)  # boxes a and b meet at x = max(a, b)
+        assert rig.joint_positions[k] == pytest.approx([face, 0.5, 0.5], abs=0.05)
+        assert abs(rig.joint_positions[k, 0] - face) <= res.graph.epsilon_abs
+
+
+# -- structure on every kind of model -----------------------------------------------------
+
+
+RIGGED = (*SHARED, ("demo-robot", None, "islands"), ("comb", None, "prims"))
+
+
+@pytest.fixture(scope="module", params=RIGGED, ids=[r[0] for r in RIGGED])
+def rigged(request, tmp_path_factory) -> tuple[Model, RigResult]:
+    name, rel, mode = request.param
+    if name == "demo-robot":
+        model = demo_model(tmp_path_factory.mktemp("demo"))
+    elif name == "comb":
+        model, _ = bench.comb_model(5, 4, 3, floating=2)
+    else:
+        data = request.getfixturevalue("shared_data") / "meshes"
+        model = split(load_scene(data / rel), mode)
+    return model, rig_model(model)
+
+
+def test_every_joint_moves_at_least_one_component(rigged) -> None:
+    model, res = rigged
+    rig = res.rig
+    assert 1 <= rig.n_joints <= model.n_components
+    per_joint = np.bincount(rig.component_joint, minlength=rig.n_joints)
+    assert per_joint.shape == (rig.n_joints,) and np.all(per_joint > 0)
+    assert len(set(rig.joint_names)) == rig.n_joints
+    assert rig.joint_names[0] == "root" and rig.joint_parents[0] == -1
+
+
+def test_joints_are_the_high_resolution_clusters(rigged) -> None:
+    _, res = rigged
+    rig, high, low = res.rig, res.high, res.low
+    assert high.n_clusters == rig.n_joints
+    # One joint per cluster and one cluster per joint.
+    pairs = np.unique(np.c_[high.labels, rig.component_joint], axis=0)
+    assert pairs.shape[0] == rig.n_joints
+    # The low resolution continues from the high: its clusters are unions of them.
+    low_of_high = np.unique(np.c_[high.labels, low.labels], axis=0)
+    assert low_of_high.shape[0] == high.n_clusters
+    assert low.n_clusters <= high.n_clusters
+
+
+def test_the_joint_tree_follows_the_contact_graph(rigged) -> None:
+    model, res = rigged
+    rig, g = res.rig, res.graph
+    assert nx.is_connected(g.to_networkx())
+    ja, jb = rig.component_joint[g.edges[:, 0]], rig.component_joint[g.edges[:, 1]]
+    linked = {(int(min(a, b)), int(max(a, b))) for a, b in zip(ja, jb, strict=True) if a != b}
+    for k in np.flatnonzero(rig.joint_parents >= 0):
+        p = int(rig.joint_parents[k])
+        assert (min(p, int(k)), max(p, int(k))) in linked, rig.joint_names[k]
+    # The root holds the component the root was chosen by.
+    assert rig.component_joint[rig.info["root_component"]] == 0
+
+
+def test_pivots_are_finite_and_near_the_model(rigged) -> None:
+    model, res = rigged
+    pos = res.rig.joint_positions
+    lo, hi = model.scene.bbox
+    eps = res.graph.epsilon_abs
+    assert np.isfinite(pos).all()
+    assert np.all(pos >= lo - eps) and np.all(pos <= hi + eps)
+
+
+def test_parts_of_one_rigid_group_share_a_joint(rigged) -> None:
+    model, res = rigged
+    group = model.scene.prims.groups[model.component_prim]
+    cj = res.rig.component_joint
+    for g in np.unique(group[group >= 0]):
+        assert np.unique(cj[group == g]).size == 1, f"rigid group {g} split across joints"
+
+
+def test_info_and_timings(rigged) -> None:
+    model, res = rigged
+    info = res.rig.info
+    assert info["components"] == model.n_components
+    assert info["joints"] == res.rig.n_joints
+    assert info["contact_edges"] == res.graph.n_contact
+    assert info["proximity_edges"] == res.graph.n_proximity
+    assert info["pieces_before_repair"] == res.graph.pieces_before_repair
+    assert set(res.timings) == {"sampling", "contact_graph", "clustering", "tree"}
+    assert all(v >= 0 for v in res.timings.values())
+    json.dumps(info)  # JSON-able, for reports
+
+
+def test_clusters_are_connected_without_file_groups(shared_data: Path) -> None:
+    # Edge collapse merges along edges only: each cluster is a connected part
+    # of the contact graph (file groups may join parts that do not touch).
+    model = split(load_scene(shared_data / "meshes" / "brainstem" / "BrainStem.glb"))
+    res = rig_model(model, replace(RigOptions(), prim_groups=False))
+    h = res.graph.to_networkx()
+    cj = res.rig.component_joint
+    for j in range(res.rig.n_joints):
+        members = np.flatnonzero(cj == j).tolist()
+        assert nx.is_connected(h.subgraph(members)), res.rig.joint_names[j]
+
+
+# -- determinism --------------------------------------------------------------------------
+
+
+def _same_rig(a: RigResult, b: RigResult) -> None:
+    assert a.rig.joint_names == b.rig.joint_names
+    assert np.array_equal(a.rig.joint_parents, b.rig.joint_parents)
+    assert np.array_equal(a.rig.joint_positions, b.rig.joint_positions)
+    assert np.array_equal(a.rig.component_joint, b.rig.component_joint)
+
+
+def test_rig_model_is_deterministic(shared_data: Path) -> None:
+    path = shared_data / "meshes" / "brainstem" / "BrainStem.glb"
+    a = rig_model(split(load_scene(path)))
+    b = rig_model(split(load_scene(path)))  # read again: nothing shared between the runs
+    assert a.rig.n_joints > 1
+    _same_rig(a, b)
+
+
+def test_rig_model_is_deterministic_on_the_demo_robot(tmp_path: Path) -> None:
+    model = demo_model(tmp_path)
+    _same_rig(rig_model(model), rig_model(model))
+
+
+# -- contact graph on every multi-part shared model ---------------------------------------
+
+
+def _multi_part_models() -> list[tuple[str, str]]:
+    from conftest import shared_data_dir
+
+    manifest = shared_data_dir() / "meshes" / "manifest.json"
+    if not manifest.is_file():
+        return [("no-shared-data", "")]  # the shared_data fixture skips (or fails in CI)
+    entries = json.loads(manifest.read_text())["models"]
+    return [(Path(e["file"]).name, e["file"]) for e in entries if e["parts"] > 1]
+
+
+@pytest.mark.parametrize(("name", "rel"), _multi_part_models())
+def test_contact_graph_is_connected_after_repair(shared_data: Path, name: str, rel: str) -> None:
+    model = split(load_scene(shared_data / rel))
+    assert model.n_components > 1
+    g = contact_graph(model, sample_components(model))
+    assert g.n_nodes == model.n_components
+    assert nx.is_connected(g.to_networkx()), f"{name}: not connected after repair"
+    # Repair adds at least one edge per extra piece, and only where there were pieces.
+    assert g.n_proximity >= g.pieces_before_repair - 1
+    assert (g.n_proximity == 0) == (g.pieces_before_repair == 1)

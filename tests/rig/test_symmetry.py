@@ -1,0 +1,107 @@
+"""Mirror symmetry of components."""
+
+from __future__ import annotations
+
+import numpy as np
+from test_clustering import make_input
+
+from usdrig.rig.clustering import Criteria, collapse
+from usdrig.rig.symmetry import CENTRE, SIDE_A, SIDE_B, sides
+
+
+def biped_centres() -> tuple[np.ndarray, np.ndarray]:
+    # torso, head on the plane; two legs and two arms mirrored across x = 0.
+    c = np.array(
+        [[0, 1.0, 0], [0, 1.6, 0], [-0.2, 0.5, 0], [0.2, 0.5, 0], [-0.5, 1.2, 0], [0.5, 1.2, 0]]
+    )
+    a = np.array([4.0, 1.0, 1.0, 1.0, 0.5, 0.5])
+    return c, a
+
+
+def test_sides_of_a_biped() -> None:
+    c, a = biped_centres()
+    masks, axis = sides(c, a, diagonal=2.0)
+    assert axis == 0
+    assert masks.tolist() == [CENTRE, CENTRE, SIDE_A, SIDE_B, SIDE_A, SIDE_B]
+
+
+def test_posed_limb_does_not_move_the_plane_off_the_origin() -> None:
+    c, a = biped_centres()
+    c = np.vstack([c, [[2.5, 1.2, 0.3]]])  # one extra asymmetric part far to one side
+    a = np.append(a, 0.2)
+    masks, axis = sides(c, a, diagonal=3.0)
+    assert axis == 0
+    assert masks[-1] == 0  # no twin: unconstrained
+    assert masks[2] == SIDE_A and masks[3] == SIDE_B
+
+
+def test_asymmetric_model_has_no_plane() -> None:
+    rng = np.random.default_rng(1)
+    masks, axis = sides(rng.random((20, 3)), rng.random(20) + 0.1, diagonal=1.7)
+    assert axis == -1 and not masks.any()
+
+
+def test_collapse_keeps_limbs_off_the_centre() -> None:
+    c, a = biped_centres()
+    edges = [[0, 1], [0, 2], [0, 3], [0, 4], [0, 5]]
+    touch = [[5, 5], [95, 95], [95, 95], [95, 95], [95, 95]]  # limbs deep in the torso
+    inp = make_input(c, edges, touch)
+    free = collapse(inp, Criteria(branch="", cycle=False, attach=0.5))
+    masks, _ = sides(c, a, diagonal=2.0)
+    kept = collapse(inp, Criteria(branch="", cycle=False, attach=0.5), sides=masks)
+    assert free.n_clusters == 2  # everything but the head merged into the torso
+    assert kept.n_clusters == 6
+
+
+def test_spine_junctions_on_the_plane_stay_apart() -> None:
+    # chest (0) and hips (1) on the plane, each a junction with two mirrored limbs.
+    c = np.array(
+        [[0, 1.5, 0], [0, 1.0, 0], [-0.5, 1.5, 0], [0.5, 1.5, 0], [-0.2, 0.4, 0], [0.2, 0.4, 0]]
+    )
+    a = np.array([2.0, 2.0, 0.5, 0.5, 0.6, 0.6])
+    edges = [[0, 1], [0, 2], [0, 3], [1, 4], [1, 5]]
+    inp = make_input(c, edges)
+    masks, _ = sides(c, a, diagonal=2.0)
+    merged = collapse(inp, Criteria(branch="both", cycle=False), sides=masks)
+    kept = collapse(inp, Criteria(branch="both", branch_on_plane=False, cycle=False), sides=masks)
+    assert merged.labels[0] == merged.labels[1]
+    assert kept.labels[0] != kept.labels[1]
+    assert kept.n_clusters == 6
+
+
+def test_nested_shells_on_the_plane_merge_but_stacked_segments_do_not() -> None:
+    # Two head shells (0, 1) nested at one centre, a neck below (2) on the
+    # plane; each is a junction because mirrored ears (3, 4) and arms (5, 6) touch them.
+    c = np.array(
+        [
+            [0, 2.0, 0],
+            [0, 2.02, 0],
+            [0, 1.2, 0],
+            [-0.6, 2.0, 0],
+            [0.6, 2.0, 0],
+            [-0.8, 1.2, 0],
+            [0.8, 1.2, 0],
+        ]
+    )
+    a = np.array([3.0, 3.2, 3.0, 0.4, 0.4, 0.5, 0.5])
+    edges = [[0, 1], [0, 2], [1, 2], [0, 3], [1, 4], [2, 5], [2, 6], [0, 4], [1, 3]]
+    inp = make_input(c, edges)
+    inp = type(inp)(**{**inp.__dict__, "areas": a})
+    masks, _ = sides(c, a, diagonal=3.0)
+    crit = Criteria(branch="both", branch_on_plane=False, nested=0.25, cycle=False)
+    res = collapse(inp, crit, sides=masks)
+    assert res.labels[0] == res.labels[1]  # the shells merged
+    assert res.labels[0] != res.labels[2]  # the neck did not
+
+
+def test_a_small_mirrored_leaf_joins_the_part_of_the_plane_it_sits_on() -> None:
+    # A head (0) on the plane with two small mirrored ears (1, 2), each touching only the head.
+    c = np.array([[0, 2.0, 0], [-0.5, 2.2, 0], [0.5, 2.2, 0]])
+    a = np.array([10.0, 0.2, 0.2])
+    inp = make_input(c, [[0, 1], [0, 2]])
+    inp = type(inp)(**{**inp.__dict__, "areas": a})
+    masks, _ = sides(c, a, diagonal=2.0)
+    apart = collapse(inp, Criteria(branch="", cycle=False), sides=masks)
+    joined = collapse(inp, Criteria(branch="", cycle=False, leaf_ratio=0.05), sides=masks)
+    assert apart.n_clusters == 3
+    assert joined.n_clusters == 1
