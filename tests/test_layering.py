@@ -30,13 +30,16 @@ ALLOWED: dict[str, set[str]] = {
     "usdrig.motion": BASE | {"usdrig.io", "usdrig.rig"},
     "usdrig.usd": BASE | {"usdrig.io", "usdrig.rig", "usdrig.motion"},
     "usdrig.checks": BASE | {"usdrig.usd"},
+    # Pictures of stages (and of a model's contact graph, for inspect): reads, writes images.
+    "usdrig.preview": BASE | {"usdrig.io", "usdrig.rig", "usdrig.usd", "usdrig.checks"},
     "usdrig.demo": BASE,
     "usdrig.hooks": BASE | {"usdrig.usd"},
     "usdrig.api": BASE
-    | {"usdrig.io", "usdrig.rig", "usdrig.motion", "usdrig.usd", "usdrig.checks", "usdrig.hooks"},
+    | {"usdrig.io", "usdrig.rig", "usdrig.motion", "usdrig.usd", "usdrig.checks", "usdrig.hooks"}
+    | {"usdrig.preview"},
     "usdrig.cli": BASE
     | {"usdrig.io", "usdrig.rig", "usdrig.motion", "usdrig.usd", "usdrig.checks"}
-    | {"usdrig.api", "usdrig.demo"},
+    | {"usdrig.preview", "usdrig.api", "usdrig.demo"},
     "usdrig.__main__": {"usdrig.cli"},
     # The package root registers the schemas (usdrig.usd.schema) and re-exports the version.
     "usdrig": {"usdrig.core", "usdrig.usd"},

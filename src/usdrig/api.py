@@ -35,6 +35,22 @@ Given a BVH clip, :func:`rig` also maps the rig's joints onto the clip's
 it to the Skeleton as a SkelAnimation; ``Result.mapping`` is the mapping.
 ``mapping=`` reads a mapping file (written with ``mapping_output=``) that
 reproduces or overrides the automatic one.
+
+Pictures
+--------
+:func:`preview` draws a stage (a path or an open ``Usd.Stage``, usdrig's or
+any UsdSkel stage) as a contact sheet, one row per view and one column per
+frame, and returns the pixels; :func:`preview_model` draws a model's
+components with their contact graph (:mod:`usdrig.preview`).
+
+>>> from usdrig import api, demo
+>>> tmp = tempfile.TemporaryDirectory()
+>>> robot, walk = demo.write_demo_inputs(tmp.name)
+>>> out = api.rig(robot, walk, output=Path(tmp.name) / "robot_walk.usda").output
+>>> sheet = api.preview(out, Path(tmp.name) / "robot_walk.png", frames=4, size=128)
+>>> sheet.pixels.shape, sheet.times, sheet.views
+((256, 512, 3), (0.0, 20.0, 39.0, 59.0), ('front', 'side'))
+>>> tmp.cleanup()
 """
 
 from __future__ import annotations
@@ -58,13 +74,15 @@ from usdrig.motion.animate import Animated, animate
 from usdrig.motion.mapping import JointMapping
 from usdrig.motion.mapping_file import mapping_to_json
 from usdrig.motion.retarget import JOINT_LIMIT_MODES, ROOT_MOTION_MODES
+from usdrig.preview import PreviewResult, preview_model
+from usdrig.preview import preview_stage as preview
 from usdrig.rig.build import RigOptions, RigResult, rig_model
 from usdrig.rig.components import MODES, split
 from usdrig.rig.rigged import Rig
 from usdrig.usd.rig_stage import rig_to_stage
 from usdrig.usd.stage import check_output_path, save_stage, write_text_atomic
 
-__all__ = ["Options", "Result", "rig"]
+__all__ = ["Options", "PreviewResult", "Result", "preview", "preview_model", "rig"]
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """The ``usdrig`` command line.
 
-Subcommands: ``inspect``, ``rig``, ``check``, ``motion``, ``demo``. The bare form
+Subcommands: ``inspect``, ``rig``, ``check``, ``motion``, ``preview``, ``demo``. The bare form
 ``usdrig IN MOTION OUT`` is the main job (rig a model and retarget a clip onto
 it). Errors a user can act on print one line and exit 2 (bad input) or 1; an
 unexpected failure prints one line asking for a report (``--debug`` or
@@ -19,7 +19,7 @@ from collections.abc import Sequence
 from usdrig.core.version import __version__
 from usdrig.errors import UsdrigError
 
-SUBCOMMANDS = ("inspect", "rig", "motion", "check", "demo")
+SUBCOMMANDS = ("inspect", "rig", "motion", "check", "preview", "demo")
 
 MAIN_EPILOG = """\
 the main job:
@@ -31,6 +31,7 @@ commands:
   rig MODEL OUT.usda     build a skeleton over the model's parts, bind them rigidly
   motion IN.bvh OUT.usda convert a BVH clip to a UsdSkel Skeleton + SkelAnimation
   check STAGE...         validate USD stages (OpenUSD's validators and usdrig's UsdSkel rules)
+  preview STAGE OUT.png  contact sheet: the stage posed at frames over its time range
   demo OUT.usda          the main job on a procedural robot and walk (inputs beside OUT)
 
 examples:
@@ -40,6 +41,7 @@ examples:
   usdrig rig robot.glb robot_rig.usda
   usdrig motion walk.bvh walk.usda --meters-per-unit 1
   usdrig check walk.usda robot_rig.usda --strict
+  usdrig preview robot_walk.usda robot_walk.png --skeleton
 
 Run 'usdrig COMMAND --help' for a command's options.
 """
@@ -79,6 +81,13 @@ def _parser_inspect(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="also build the contact graph: nodes, contact and proximity edges, "
         "connected pieces before repair",
+    )
+    p.add_argument(
+        "--preview",
+        default=None,
+        metavar="OUT.png",
+        help="also draw the components in distinct colours with the contact graph over them "
+        "(nodes at component centres, contact edges solid, proximity edges dashed)",
     )
 
 
@@ -205,6 +214,57 @@ def _parser_check(sub: argparse._SubParsersAction) -> None:
     )
 
 
+def _parser_preview(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "preview",
+        help="draw a stage posed at frames over its time range (a contact sheet)",
+        description="Draw the stage's geometry posed and skinned by UsdSkel at frames spread "
+        "over its time range (the rest pose when it has none): one row per view, one column "
+        "per frame, each cell labelled with its time code, one scale for every cell, parts "
+        "coloured by the joint that moves them, the floor drawn under them. OUT's extension "
+        "chooses the format: .png (8-bit) or .exr (half float).",
+        epilog="examples:\n  usdrig preview robot_walk.usda robot_walk.png\n"
+        "  usdrig preview robot_walk.usda walk.png --frames 4 --views front,side,top --skeleton\n"
+        "  usdrig preview robot_walk.usda walk.exr --sequence frames/   # frames/walk.0000.exr ...",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("stage", metavar="STAGE", help="a .usd, .usda, .usdc or .usdz stage")
+    p.add_argument("out", metavar="OUT", help="the image: .png or .exr (with --sequence: the name)")
+    when = p.add_mutually_exclusive_group()
+    when.add_argument(
+        "--frames",
+        type=int,
+        default=None,
+        metavar="N",
+        help="frames spread over the time range (default 8; with --sequence every frame)",
+    )
+    when.add_argument(
+        "--times", default=None, metavar="T,T,...", help="the time codes to show, in order"
+    )
+    p.add_argument(
+        "--views",
+        default="front,side",
+        metavar="V,V",
+        help="rows, from front, side, top, three-quarter (default front,side)",
+    )
+    p.add_argument("--size", default="256", metavar="W[xH]", help="pixels per cell (default 256)")
+    p.add_argument("--skeleton", action="store_true", help="draw the bones and pivots on top")
+    p.add_argument(
+        "--color",
+        choices=("joints", "parts", "display"),
+        default="joints",
+        help="joints: by the joint that moves each part (default); parts: one colour per "
+        "Mesh prim; display: the prims' displayColor",
+    )
+    p.add_argument(
+        "--sequence",
+        default=None,
+        metavar="DIR",
+        help="write one image per frame into DIR instead (DIR/<OUT stem>.0000<OUT ext>, ...)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+
+
 def _parser_demo(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "demo",
@@ -261,6 +321,7 @@ def build_parser() -> argparse.ArgumentParser:
     _parser_rig(sub)
     _parser_motion(sub)
     _parser_check(sub)
+    _parser_preview(sub)
     _parser_demo(sub)
     return parser
 
@@ -268,7 +329,16 @@ def build_parser() -> argparse.ArgumentParser:
 def cmd_inspect(args: argparse.Namespace) -> int:
     from usdrig.rig.report import format_report, inspect_model
 
+    if args.preview is not None:
+        from usdrig.preview.image import check_image_path
+
+        check_image_path(args.preview)
     rep = inspect_model(args.model, args.components, graph=args.graph)
+    if args.preview is not None:
+        from usdrig.api import preview_model
+
+        preview_model(args.model, args.preview, components=args.components)
+        print(f"usdrig: wrote {args.preview}", file=sys.stderr)
     if args.json:
         print(json.dumps(rep, indent=1, sort_keys=True))
     else:
@@ -444,6 +514,12 @@ def main_job_parser() -> argparse.ArgumentParser:
         help="geometry: a joint turns only as far as its parts stay attached to its "
         "parent's (default); none: every joint turns as the clip says",
     )
+    p.add_argument(
+        "--preview",
+        default=None,
+        metavar="OUT.png",
+        help="also draw the result as a contact sheet (8 frames, front and side views)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.add_argument("--debug", action="store_true", help="show a traceback on unexpected errors")
     return p
@@ -453,6 +529,10 @@ def run_main_job(args: argparse.Namespace, con: Console) -> int:
     """Rig, map, retarget and write; print the summary."""
     from usdrig.api import Options, rig
 
+    if args.preview is not None:  # a bad image name is refused before any work
+        from usdrig.preview.image import check_image_path
+
+        check_image_path(args.preview)
     res = rig(
         args.model,
         args.motion,
@@ -486,6 +566,11 @@ def run_main_job(args: argparse.Namespace, con: Console) -> int:
         f"limits, {frames} frames at {an.retargeted.animation.fps:g} fps, "
         f"{len(res.warnings)} warnings"
     )
+    if args.preview is not None:
+        from usdrig.api import preview
+
+        preview(args.out, args.preview, progress=con.progress)
+        summary += f"; preview {args.preview}"
     if not con.quiet:
         print(f"usdrig: {summary}", file=sys.stderr, flush=True)
     return 0
@@ -496,8 +581,34 @@ def cmd_main_job(argv: Sequence[str]) -> int:
     return run_main_job(args, Console(args.quiet))
 
 
+def cmd_preview(args: argparse.Namespace) -> int:
+    from usdrig.api import preview
+
+    con = Console(args.quiet)
+    res = preview(
+        args.stage,
+        args.out,
+        frames=args.frames,
+        times=args.times,
+        views=args.views,
+        size=args.size,
+        skeleton=args.skeleton,
+        color=args.color,
+        sequence=args.sequence,
+        progress=con.progress,
+    )
+    h, w = res.pixels.shape[:2]
+    what = args.sequence if args.sequence is not None else args.out
+    con.progress(
+        f"wrote {what}: {len(res.outputs)} image(s), {len(res.times)} frames x "
+        f"{len(res.views)} views" + ("" if args.sequence else f", {w}x{h} pixels")
+    )
+    return 0
+
+
 COMMANDS = {
     "inspect": cmd_inspect,
+    "preview": cmd_preview,
     "rig": cmd_rig,
     "motion": cmd_motion,
     "check": cmd_check,
