@@ -60,3 +60,28 @@ def rigeval(shared_data: Path, stage: Path, gt: Path | None = None) -> dict:
     run = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=False)
     assert run.stdout, run.stderr[-2000:]
     return json.loads(run.stdout)
+
+
+# A two-joint BVH clip of three frames (tests of motion conversion and of the CLI).
+TWO_JOINTS = """HIERARCHY
+ROOT Hips
+{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+  JOINT Chest
+  {
+    OFFSET 0 10 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    End Site
+    {
+      OFFSET 0 5 0
+    }
+  }
+}
+MOTION
+Frames: 3
+Frame Time: 0.04
+0 90 0 0 0 0 0 0 0
+1 91 2 10 20 30 0 45 0
+2 92 4 20 40 60 90 0 0
+"""

@@ -76,7 +76,7 @@ def test_main_form_needs_three_arguments(capsys) -> None:
 
 
 def test_motion_command_writes_stage_and_reports(tmp_path: Path) -> None:
-    from test_motion_stage import TWO_JOINTS
+    from conftest import TWO_JOINTS
 
     bvh = tmp_path / "walk.bvh"
     bvh.write_text(TWO_JOINTS)

@@ -9,34 +9,12 @@ import numpy as np
 import pytest
 from pxr import Gf, Usd, UsdGeom, UsdSkel
 
+from conftest import TWO_JOINTS
 from usdrig.checks.validate import errors, validate_file
 from usdrig.errors import OutputError
 from usdrig.io.bvh import parse_bvh, read_bvh
 from usdrig.usd.motion_stage import MotionOptions, motion_to_stage, write_motion
 from usdrig.usd.stage import save_stage
-
-TWO_JOINTS = """HIERARCHY
-ROOT Hips
-{
-  OFFSET 0 0 0
-  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
-  JOINT Chest
-  {
-    OFFSET 0 10 0
-    CHANNELS 3 Zrotation Xrotation Yrotation
-    End Site
-    {
-      OFFSET 0 5 0
-    }
-  }
-}
-MOTION
-Frames: 3
-Frame Time: 0.04
-0 90 0 0 0 0 0 0 0
-1 91 2 10 20 30 0 45 0
-2 92 4 20 40 60 90 0 0
-"""
 
 
 def joint_world_positions(path: Path) -> tuple[list[str], np.ndarray]:
