@@ -13,7 +13,9 @@ data:
 - ``usdrig inspect MODEL --json --graph``, and ``usdrig check STAGE --json``
   and ``usdrig check STAGE --fix -o FIXED.usda`` on the shared validation
   stages (standard output and the fixed file are hashed);
-- ``usdrig demo`` (every file it writes).
+- ``usdrig demo`` (every file it writes);
+- ``usdrig inspect MODEL --preview`` on every multi-part model and ``usdrig
+  preview`` on every USD model (the images).
 
 ``record FILE`` writes the hashes as JSON; ``compare FILE`` runs again and
 lists every output whose bytes changed, exit 1 if any did. Run it before and
@@ -67,6 +69,12 @@ def tasks(data: Path) -> list[Task]:
         out.append((f"rig {name}", ("rig", str(model), "{out}/rig.usda"), ("rig.usda",)))
         out.append((f"rig .usdc {name}", ("rig", str(model), "{out}/rig.usdc"), ("rig.usdc",)))
         out.append((f"inspect {name}", ("inspect", str(model), "--json", "--graph"), ()))
+        if parts > 1:
+            graph = ("inspect", str(model), "--preview", "{out}/graph.png")
+            out.append((f"inspect --preview {name}", graph, ("graph.png",)))
+        if model.suffix.lower() in (".usd", ".usda", ".usdc", ".usdz"):
+            sheet = ("preview", str(model), "{out}/sheet.png", "--skeleton", "--size", "128")
+            out.append((f"preview {name}", sheet, ("sheet.png",)))
         if model.suffix.lower() in (".usd", ".usda", ".usdc") and parts > 1:
             out.append(
                 (

@@ -347,3 +347,10 @@ def test_inspect_draws_components_and_contact_graph(demo_inputs, tmp_path: Path)
     assert "25 components" in spec.getattribute("ImageDescription")
     assert colored(pixels).sum() > 1000  # the parts, in colour
     assert (np.abs(pixels - 0.1).max(axis=2) < 0.02).sum() > 50  # nodes and contact edges
+
+
+def test_images_are_readable_by_everyone(tmp_path: Path) -> None:
+    path = skinned_stage(tmp_path / "box.usda", BOX_CORNERS, BOX_FACES)
+    out = tmp_path / "box.png"
+    assert main(["preview", str(path), str(out), "--size", "32", "--quiet"]) == 0
+    assert out.stat().st_mode & 0o777 == 0o644

@@ -10,6 +10,8 @@ from pxr import Sdf, Usd, UsdGeom, UsdShade
 
 from usdrig.io.usd_open import _DEFAULT
 
+__all__ = ["display_colors"]
+
 _WHITE = (1.0, 1.0, 1.0)  # the display colour of a prim without material or colour
 
 
@@ -111,3 +113,12 @@ def _texture_warnings(textures: list[Usd.Prim], warnings: list[str]) -> None:
             f"{len(missing)} texture files are missing (first: @{first}@ in <{missing[first]}>); "
             "rigging does not use textures"
         )
+
+
+def display_colors(prims: list[Usd.Prim]) -> np.ndarray:
+    """(M, 3) the colour a renderer shows each prim in, as the reader gives it.
+
+    The bound UsdPreviewSurface's constant ``diffuseColor``, else the first
+    ``primvars:displayColor``, else white (rule 5 of :mod:`usdrig.io.usd`).
+    """
+    return _materials_and_colors(prims)[1][:, :3]

@@ -67,6 +67,7 @@ def write_image(
         if out is None or not out.open(tmp, spec) or not out.write_image(data) or not out.close():
             message = oiio.geterror() if out is None else out.geterror()
             raise OutputError(f"OpenImageIO could not write the image: {message}", file=p)
+        os.chmod(tmp, 0o644)  # mkstemp made it private; an image is for everyone to open
         os.replace(tmp, p)
     except BaseException:
         if os.path.exists(tmp):

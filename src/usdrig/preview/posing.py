@@ -16,8 +16,9 @@ Colours (``color``):
   joint of its first vertex's largest weight), the same colour for that joint
   in every frame; meshes no joint moves are grey;
 - ``parts``: one colour per Mesh prim;
-- ``display``: the prim's ``primvars:displayColor`` (its first value), grey
-  where none is authored.
+- ``display``: the colour a renderer shows the prim in, as the USD reader
+  takes it: its bound UsdPreviewSurface's constant ``diffuseColor``, else its
+  first ``primvars:displayColor``, else white.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ import numpy as np
 from pxr import Usd, UsdGeom, UsdSkel
 
 from usdrig.errors import InputError
+from usdrig.io.usd_look import display_colors
 from usdrig.io.usd_mesh import triangulate
 from usdrig.preview.sheet import Frame, Markers, Segments, palette
 
@@ -106,15 +108,6 @@ def _rows(points: object, m: np.ndarray) -> np.ndarray:
     return p @ m[:3, :3] + m[3, :3]
 
 
-def _display_color(prim: Usd.Prim) -> tuple[float, float, float]:
-    pv = UsdGeom.PrimvarsAPI(prim).FindPrimvarWithInheritance("displayColor")
-    value = pv.ComputeFlattened() if pv and pv.HasValue() else None
-    if value is None or len(value) == 0:
-        return GREY
-    c = np.clip(np.asarray(value[0], float), 0.0, 1.0)
-    return (float(c[0]), float(c[1]), float(c[2]))
-
-
 def _skeletons(
     stage: Usd.Stage,
 ) -> tuple[list[_Skel], dict[str, tuple[int, UsdSkel.SkinningQuery]]]:
@@ -187,7 +180,8 @@ def _meshes(stage: Usd.Stage, color: str) -> tuple[list[_Mesh], list[_Skel]]:
         elif color == "parts":
             colors = np.tile(palette(np.array([len(meshes)])), (tris.shape[0], 1))
         elif color == "display":
-            colors = np.tile(np.asarray(_display_color(prim), np.float32), (tris.shape[0], 1))
+            rgb = display_colors([prim])[0]
+            colors = np.tile(np.asarray(rgb, np.float32), (tris.shape[0], 1))
         else:
             colors = np.tile(np.asarray(GREY, np.float32), (tris.shape[0], 1))
         meshes.append(_Mesh(prim, tris, colors, target, skel_index))
