@@ -1,12 +1,19 @@
 """Quality of the main job (rig + mapping + retargeting), measured with rigeval.
 
 For every multi-part model of the shared manifest that has a ``gt/`` file and
-each of the clips ``cmu_12_01_walk.bvh`` and ``bandai_kick.bvh`` (or the clips
-given with ``--clips``), runs the main job in-process (``usdrig.api.rig(model,
-clip)``), then ``../shared/tools/rigeval.py OUT --gt GT --json`` in a separate
-process, and prints a Markdown table: structure problems, joint dislocation
-(median, 95th percentile, max, % of model height), mean vertex motion, mapped
-joints, biped checks correct.
+each of the clips ``cmu_12_01_walk.bvh``, ``bandai_kick.bvh`` and
+``jesse_dance.bvh`` (or the clips given with ``--clips``), runs the main job
+in-process (``usdrig.api.rig(model, clip)``), then
+``../shared/tools/rigeval.py OUT --gt GT --motion CLIP --json`` in a separate
+process, and prints a Markdown table: semantic agreement (the share of
+triangles driven by a clip joint of the artist's body part and side), pose
+fidelity (the angle between each limb chunk and the clip's limb: median, 95th
+percentile, share of chunks within 30 degrees, the worst chunk), joint
+dislocation (median, 95th percentile, % of model height), biped checks
+correct, mapped joints and structure problems. ``--summary`` adds, per
+character, how many of its clips meet every target of the motion issue
+(angle median <= 10, >= 90 % of chunks within 30 degrees, semantic >= 0.9,
+dislocation median <= 1 % and p95 <= 3 %, biped >= 90 %).
 
 Run: ``python benchmarks/quality_main.py [--data DIR] [--clips A.bvh B.bvh] [--json FILE]``.
 """
@@ -24,14 +31,14 @@ from quality_rig import CHARACTERS, models, run_rigeval
 
 from usdrig.api import rig
 
-CLIPS = ("cmu_12_01_walk.bvh", "bandai_kick.bvh")
+CLIPS = ("cmu_12_01_walk.bvh", "bandai_kick.bvh", "jesse_dance.bvh")
 
 
 def measure(model: Path, gt: Path, clip: Path, out_dir: Path, rigeval: Path) -> dict:
     out = out_dir / f"{model.stem}__{clip.stem}.usdc"
     res = rig(model, clip, output=out)
-    rep = run_rigeval(rigeval, out, gt)
-    anim, mp = rep.get("animation", {}), rep.get("mapping", {})
+    rep = run_rigeval(rigeval, out, gt, clip)
+    anim, mp, fid = rep.get("animation", {}), rep.get("mapping", {}), rep.get("fidelity", {})
     return {
         "model": model.name,
         "clip": clip.name,
@@ -45,8 +52,31 @@ def measure(model: Path, gt: Path, clip: Path, out_dir: Path, rigeval: Path) -> 
         "mean_vertex_motion_pct": anim.get("mean_vertex_motion_pct"),
         "biped_checks": mp.get("biped_checks"),
         "biped_correct": mp.get("biped_correct"),
+        "semantic_agreement": mp.get("semantic_agreement"),
+        "semantic_mismatches": mp.get("semantic_mismatches", []),
+        "limb_chunks": fid.get("limb_chunks"),
+        "angle_median_deg": fid.get("angle_median_deg"),
+        "angle_p95_deg": fid.get("angle_p95_deg"),
+        "within_30deg": fid.get("chunks_within_30deg"),
+        "worst_chunk": fid.get("worst", ""),
         "seconds": round(sum(res.timings.values()), 2),
     }
+
+
+def _misses(r: dict) -> list[str]:
+    """The motion issue's targets a row misses."""
+    out = []
+    if (r["angle_median_deg"] or 0) > 10:
+        out.append(f"angle {r['angle_median_deg']}")
+    if (r["within_30deg"] if r["within_30deg"] is not None else 0) < 0.9:
+        out.append(f"within30 {r['within_30deg']}")
+    if (r["semantic_agreement"] or 0) < 0.9:
+        out.append(f"semantic {r['semantic_agreement']}")
+    if (r["dislocation_median_pct"] or 0) > 1 or (r["dislocation_p95_pct"] or 0) > 3:
+        out.append(f"dislocation {r['dislocation_median_pct']}/{r['dislocation_p95_pct']}")
+    if r["biped_checks"] and r["biped_correct"] / r["biped_checks"] < 0.9:
+        out.append(f"biped {r['biped_correct']}/{r['biped_checks']}")
+    return out
 
 
 def main() -> int:
@@ -57,6 +87,7 @@ def main() -> int:
     ap.add_argument("--models", nargs="*", default=None, help="only these model file names")
     ap.add_argument("--out", default=None, help="keep the stages in this folder")
     ap.add_argument("--json", default=None, help="also write the rows as JSON")
+    ap.add_argument("--summary", action="store_true", help="add the targets met per character")
     args = ap.parse_args()
     data = Path(args.data)
     rigeval = data.parent / "tools" / "rigeval.py"
@@ -72,25 +103,34 @@ def main() -> int:
                 rows.append(measure(model, gt, clip, out_dir, rigeval))
                 r = rows[-1]
                 print(
-                    f"measured {model.name} x {clip.name}: median {r['dislocation_median_pct']} "
-                    f"p95 {r['dislocation_p95_pct']} motion {r['mean_vertex_motion_pct']} "
+                    f"measured {model.name} x {clip.name}: semantic {r['semantic_agreement']} "
+                    f"angle {r['angle_median_deg']} within30 {r['within_30deg']} "
+                    f"dislocation {r['dislocation_median_pct']}/{r['dislocation_p95_pct']} "
                     f"biped {r['biped_correct']}/{r['biped_checks']}",
                     file=sys.stderr,
                 )
     print(
-        "| model | clip | joints | mapped | dislocation median % | p95 % | max % "
-        "| mean vertex motion % | biped checks correct | structure problems |"
+        "| model | clip | semantic | angle median | p95 | within 30 deg | worst chunk "
+        "| dislocation median % | p95 % | biped | mapped / joints | structure |"
     )
-    print("|" + " --- |" * 10)
+    print("|" + " --- |" * 12)
     for r in rows:
         star = " *" if r["character"] else ""
         checks = f"{r['biped_correct']}/{r['biped_checks']}" if r["biped_checks"] else "-"
         print(
-            f"| {r['model']}{star} | {r['clip']} | {r['joints']} | {r['mapped']} "
-            f"| {r['dislocation_median_pct']} | {r['dislocation_p95_pct']} "
-            f"| {r['dislocation_max_pct']} | {r['mean_vertex_motion_pct']} | {checks} "
-            f"| {len(r['structure'])} |"
+            f"| {r['model']}{star} | {r['clip']} | {r['semantic_agreement']} "
+            f"| {r['angle_median_deg']} | {r['angle_p95_deg']} | {r['within_30deg']} "
+            f"| {r['worst_chunk']} | {r['dislocation_median_pct']} | {r['dislocation_p95_pct']} "
+            f"| {checks} | {r['mapped']} / {r['joints']} | {len(r['structure'])} |"
         )
+    if args.summary:
+        print()
+        print("| character | clips meeting every target | failing |")
+        print("| --- | --- | --- |")
+        for name in dict.fromkeys(r["model"] for r in rows if r["character"]):
+            mine = [r for r in rows if r["model"] == name]
+            fails = [f"{r['clip']}: {', '.join(why)}" for r in mine if (why := _misses(r))]
+            print(f"| {name} | {len(mine) - len(fails)}/{len(mine)} | {'; '.join(fails)} |")
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1))
     return 0

@@ -24,14 +24,26 @@ from benchdata import default_data_dir
 
 from usdrig.api import Options, rig
 
+# The 17 characters of ../shared/data (the targets apply to them); the other
+# multi-part models are objects (a tank, a camera, a lamp, a car, an engine).
 CHARACTERS = (
     "BrainStem.glb",
     "George.glb",
     "Leela.glb",
     "RobotExpressive.glb",
     "character-male-a.glb",
+    "character-female-b.glb",
+    "character-male-b.glb",
     "character.glb",
     "Character.glb",
+    "Bee.glb",
+    "Enemy_Large_Gun.glb",
+    "Enemy_Large.glb",
+    "Enemy_Flying_Gun.glb",
+    "Soldier.glb",
+    "Medieval.glb",
+    "Knight.glb",
+    "Barbarian.glb",
 )
 
 
@@ -47,10 +59,11 @@ def models(data: Path) -> list[tuple[Path, Path, dict]]:
     return out
 
 
-def run_rigeval(rigeval: Path, stage: Path, gt: Path) -> dict:
-    """rigeval's JSON report on *stage* against *gt*, from a separate process."""
+def run_rigeval(rigeval: Path, stage: Path, gt: Path, motion: Path | None = None) -> dict:
+    """rigeval's JSON report on *stage* against *gt* (and *motion*), from a separate process."""
+    extra = ["--motion", str(motion)] if motion is not None else []
     proc = subprocess.run(
-        [sys.executable, str(rigeval), str(stage), "--gt", str(gt), "--json"],
+        [sys.executable, str(rigeval), str(stage), "--gt", str(gt), "--json", *extra],
         capture_output=True,
         text=True,
         check=False,

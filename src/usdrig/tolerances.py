@@ -99,6 +99,18 @@ MAPPING_WEIGHTS: tuple[float, float, float, float, float] = (10.0, 2.0, 0.2, 1.0
 # mid-stride pose, and Leela's cockpit (no arms) took Bandai's right arm.
 MAPPING_SIDE_MARGIN: float = 0.02
 MAPPING_SIDE_PENALTY: float = 1.0
+# Ours: legs carry a body to the ground. A rig joint whose parts come within
+# MAPPING_GROUND_REACH of the height of the model's lowest point (rest pose),
+# and a clip joint with an end site that close to the lowest end site of the
+# clip's standing reference pose, reach the ground. A rig branch pays
+# MAPPING_GROUND_PENALTY times a1 for a clip branch that does not agree (a
+# toy's short arms, their hands at a third of its height, are not legs because
+# they are low; its one-part body and legs is not an arm), and the mapping is
+# rooted where the grounded joints meet (usdrig.motion.animate.mapping_root).
+# 5 %: a sole is flat to within that on the shared characters, and a hand
+# hanging at the side (the lowest non-foot part of any of them) stays above it.
+MAPPING_GROUND_REACH: float = 0.05
+MAPPING_GROUND_PENALTY: float = 1.0
 # Clip poses the mapping tries besides the reference pose (usdrig.motion.animate).
 MAPPING_POSES: int = 5
 # A part whose neighbours (two or more) all touch one host part too, with at

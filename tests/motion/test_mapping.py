@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import json
+from dataclasses import replace
 
 import networkx as nx
 import numpy as np
@@ -98,6 +99,11 @@ def biped(scale: float = 1.0, arm_joints: int = 2) -> MapTree:
     )
 
 
+def grounded(tree: MapTree, below: float = 0.06) -> MapTree:
+    """*tree* with the nodes lower than *below* (unit height) marked as reaching the ground."""
+    return replace(tree, grounded=tree.positions[:, 1] < below)
+
+
 def one_limb_per_joint(tree: MapTree) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
     """Low-resolution tree equal to the high one, one component per joint."""
     n = tree.n
@@ -142,6 +148,70 @@ def test_extra_rig_limbs_share_a_clip_limb() -> None:
         side = "L" if x > 0 else "R"
         for z in (1, -1):
             assert got[f"paw{x}{z}"] == f"foot{side}"
+
+
+def test_grounded_extra_legs_share_a_clip_leg() -> None:
+    """With ground facts: every paw reaches the ground, so all four walk with the clip's feet."""
+    clip = grounded(biped())
+    names, parents, pos = ["body"], [-1], [[0, 0.5, 0]]
+    for x, z in ((1, 1), (-1, 1), (1, -1), (-1, -1)):
+        names += [f"leg{x}{z}", f"paw{x}{z}"]
+        parents += [0, len(names) - 2]
+        pos += [[0.1 * x, 0.45, 0.2 * z], [0.1 * x, 0.05, 0.2 * z]]
+    rig = grounded(
+        MapTree(tuple(names), np.array(parents), np.array(pos, float), np.full(9, 1 / 9))
+    )
+    low, low_parents, comps = one_limb_per_joint(rig)
+    got = dict(
+        zip(rig.names, map_skeletons(rig, low, low_parents, comps, clip).source_names, strict=True)
+    )
+    assert all(got[f"paw{x}{z}"] for x in (1, -1) for z in (1, -1))
+
+
+def toy(arm_height: float = 0.4) -> MapTree:
+    """A big-headed toy: one part for body and legs on the ground, a head on it, short
+    arms hanging low (where a human knee is), ears on top of the head."""
+    names = ["body", "head", "armL", "armR", "earL", "earR"]
+    parents = [-1, 0, 1, 1, 1, 1]
+    pos = [
+        [0, 0.25, 0],
+        [0, 0.45, 0],
+        [0.15, arm_height, 0],
+        [-0.15, arm_height, 0],
+        [0.15, 0.95, 0],
+        [-0.15, 0.95, 0],
+    ]
+    tips = np.array(pos, float)
+    tips[0, 1] = 0.0  # the body's part reaches the ground
+    tips[2:4, 0] *= 2.0
+    tips[2:4, 1] = arm_height - 0.15
+    tips[4:, 1] = 1.0
+    tree = MapTree(tuple(names), np.array(parents), np.array(pos, float), np.full(6, 1 / 6), tips)
+    return replace(tree, grounded=np.array([True, False, False, False, False, False]))
+
+
+def test_a_toys_low_arms_are_arms_and_its_ears_follow_the_head() -> None:
+    clip = biped(arm_joints=2)
+    clip = replace(clip, tips=clip.positions.copy(), grounded=clip.positions[:, 1] < 0.06)
+    rig = toy()
+    low, low_parents, comps = one_limb_per_joint(rig)
+    got = dict(
+        zip(rig.names, map_skeletons(rig, low, low_parents, comps, clip).source_names, strict=True)
+    )
+    assert got["armL"].startswith("arm") and got["armL"].endswith("L"), got
+    assert got["armR"].startswith("arm") and got["armR"].endswith("R"), got
+    assert got["earL"] == "" and got["earR"] == "", got  # no counterpart: they follow the head
+
+
+def test_limb_roots_start_at_the_first_joint_off_the_mirror_plane() -> None:
+    from usdrig.motion.mapping import _limb_roots
+
+    clip = biped(arm_joints=2)
+    roots = dict(
+        zip(clip.names, (clip.names[r] if r >= 0 else "" for r in _limb_roots(clip)), strict=True)
+    )
+    assert roots["hips"] == roots["spine"] == roots["head"] == ""
+    assert roots["arm1L"] == "arm0L" and roots["footR"] == "thighR"
 
 
 def test_reduction_keeps_one_mapping_per_low_resolution_limb() -> None:
@@ -207,6 +277,20 @@ def test_mapping_file_round_trip_and_override(tmp_path) -> None:
             '"joint_limits": {"hips": "soft"}}',
             "'soft' is not geometry or none",
         ),
+        (
+            '{"format": "usdrig-mapping", "version": 1, "joints": {}, "limbs": {}}',
+            '"limbs" must be a list',
+        ),
+        (
+            '{"format": "usdrig-mapping", "version": 1, "joints": {}, '
+            '"limbs": [{"rig_leaf": "footL"}]}',
+            'a limb needs "rig_leaf" and "motion_leaf"',
+        ),
+        (
+            '{"format": "usdrig-mapping", "version": 1, "joints": {}, '
+            '"limbs": [{"rig_leaf": "spine", "motion_leaf": "tail"}]}',
+            "'tail' is not in the motion",
+        ),
     ],
 )
 def test_bad_mapping_files(tmp_path, text: str, message: str) -> None:
@@ -232,3 +316,35 @@ def test_joint_limits_in_mapping_files(tmp_path) -> None:
 def test_mapping_arrays_checked() -> None:
     with pytest.raises(ValueError):
         JointMapping(("a",), ("x",), np.array([1]), ("auto",))
+
+
+def test_limbs_list_ranked_alternatives_and_take_one_back(tmp_path) -> None:
+    """--mapping-out lists the next best clip limbs; editing one line picks one."""
+    from usdrig.api import rig
+    from usdrig.demo import write_demo_inputs
+
+    robot, walk = write_demo_inputs(tmp_path)
+    out = tmp_path / "map.json"
+    first = rig(robot, walk, mapping_output=out)
+    doc = json.loads(out.read_text())
+    limbs = {entry["rig_leaf"]: entry for entry in doc["limbs"]}
+    kept = [e for e in limbs.values() if e["kept"] and e["alternatives"]]
+    assert kept and all(len(e["alternatives"]) <= 3 for e in limbs.values())
+    for e in kept:  # cheapest first, none the chosen one
+        costs = [a["cost"] for a in e["alternatives"]]
+        assert costs == sorted(costs) and costs[0] >= e["cost"] - 1e-9
+        assert e["motion_leaf"] not in [a["motion_leaf"] for a in e["alternatives"]]
+    # The file as written reproduces the mapping.
+    same = rig(robot, walk, mapping=out)
+    assert same.mapping.source_names == first.mapping.source_names
+    # One line edited: a leg takes its second choice, the rest stays.
+    leg = next(e for e in kept if "Toe" in e["motion_leaf"] or "Foot" in e["motion_leaf"])
+    leg["motion_leaf"] = leg["alternatives"][0]["motion_leaf"]
+    out.write_text(json.dumps(doc))
+    edited = rig(robot, walk, mapping=out)
+    before = dict(zip(first.mapping.rig_joints, first.mapping.source_names, strict=True))
+    after = dict(zip(edited.mapping.rig_joints, edited.mapping.source_names, strict=True))
+    changed = {j for j in before if before[j] != after[j]}
+    assert changed, "the edited limb follows its alternative"
+    assert after[leg["rig_leaf"]] != before[leg["rig_leaf"]]
+    assert not edited.mapping.notes  # every joint listed: no note about missing ones

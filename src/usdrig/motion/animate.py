@@ -41,29 +41,66 @@ class Animated:
     timings: dict = field(default_factory=dict)
 
 
-def mapping_root(rig: Rig, areas: np.ndarray, positions: np.ndarray, hips: np.ndarray) -> int:
-    """The joint the mapping roots the rig at: a central joint where the clip's hips are.
+def mapping_root(
+    rig: Rig,
+    areas: np.ndarray,
+    positions: np.ndarray,
+    hips: np.ndarray,
+    grounded: np.ndarray | None = None,
+) -> int:
+    """The joint the mapping roots the rig at: where the legs meet, near the clip's hips.
 
     The rig's own root is the contact-graph node of highest betweenness (the
     paper's choice), which on a toy with a big many-part head is the head; the
-    animation skeleton is rooted at its hips. Among the joint tree's central
-    joints (tree betweenness at least half the highest), the one nearest the
-    clip's hips (both skeletons at unit height, ground at 0, centred) roots the
-    mapping: the tree's centre alone was a shoulder part on BrainStem, and its
-    branches to the legs then ran through the chest. Ties: larger area, lower
-    index.
+    animation skeleton is rooted at its hips. Hips are where the legs meet:
+    with *grounded* (the joints whose parts reach the ground, the feet), the
+    candidates are the joints of the smallest subtree joining every grounded
+    joint (a biped's path from foot to foot; a one-part body and legs alone).
+    Without grounded joints (a floating robot), they are the joint tree's
+    central joints (tree betweenness at least half the highest): the tree's
+    centre alone was a shoulder part on BrainStem. The candidate nearest the
+    clip's hips (both skeletons at unit height, ground at 0, centred) roots
+    the mapping. Ties: larger area, lower index.
 
     Parameters
     ----------
     positions : (K, 3) the rig's joint pivots, unit height (``rig_map_tree``)
     hips : (3,) the clip's hips, the same way (``motion_map_tree``)
+    grounded : (K,) bool, the joints that reach the ground (``MapTree.grounded``)
     """
-    _deg, bet = tree_centralities(rig.joint_parents)
     area = np.bincount(rig.component_joint, weights=areas, minlength=rig.n_joints)
-    central = np.flatnonzero(bet >= 0.5 * bet.max()) if bet.max() > 0 else np.arange(rig.n_joints)
+    if grounded is not None and grounded.any():
+        central = _joining_subtree(rig.joint_parents, np.flatnonzero(grounded))
+    else:
+        _deg, bet = tree_centralities(rig.joint_parents)
+        central = (
+            np.flatnonzero(bet >= 0.5 * bet.max()) if bet.max() > 0 else np.arange(rig.n_joints)
+        )
     dist = np.linalg.norm(positions[central] - hips, axis=1)
     order = np.lexsort((central, -area[central], np.round(dist, 9)))
     return int(central[order[0]])
+
+
+def _joining_subtree(parents: np.ndarray, nodes: np.ndarray) -> np.ndarray:
+    """The joints of the smallest subtree of the joint tree that holds every joint of *nodes*."""
+    k = parents.size
+    depth = np.zeros(k, np.int64)
+    for j in range(k):
+        depth[j] = depth[parents[j]] + 1 if parents[j] >= 0 else 0
+    keep = set(int(n) for n in nodes)
+    first = int(nodes[0])
+    for n in nodes[1:].tolist():
+        a, b = first, int(n)
+        while a != b:  # walk both up to their common ancestor, keeping the path
+            if depth[a] >= depth[b]:
+                a = int(parents[a])
+                keep.add(a)
+            else:
+                b = int(parents[b])
+                keep.add(b)
+    # In a tree, the paths from one node of the set to all the others make up
+    # the smallest subtree that holds the set.
+    return np.array(sorted(keep), np.int64)
 
 
 def reroot(rig: Rig, new_root: int, areas: np.ndarray, centroids: np.ndarray) -> Rig:
@@ -173,7 +210,7 @@ def animate(
     joints = motion_subtree(motion, frame.hips)
     as_rigged = rig_map_tree(details.rig, rig_frame(details.rig, centroids, areas))
     hips = motion_map_tree(motion, frame, joints).positions[0]
-    root = mapping_root(details.rig, areas, as_rigged.positions, hips)
+    root = mapping_root(details.rig, areas, as_rigged.positions, hips, as_rigged.grounded)
     rig = reroot(details.rig, root, areas, centroids)
     rf = rig_frame(rig, centroids, areas, details.samples, details.graph.epsilon_abs)
     target = rig_map_tree(rig, rf)
@@ -191,7 +228,7 @@ def animate(
         (f - 1) * k // max(tolerances.MAPPING_POSES - 1, 1) for k in range(tolerances.MAPPING_POSES)
     ]
     for pose in dict.fromkeys(poses):
-        source = motion_map_tree(motion, replace(frame, reference_frame=pose), joints)
+        source = motion_map_tree(motion, replace(frame, reference_frame=pose), joints, frame)
         candidate = map_skeletons(target, low_of_joint, low_parents, comps, source)
         total = sum(b.cost for b in candidate.branches)
         if best is None or total < best[0] - 1e-9:
@@ -206,7 +243,19 @@ def animate(
         )
     if mapping_file is not None:
         from_file = read_mapping_file(mapping_file, target.names, source.names)
-        mapping = apply_overrides(mapping, from_file.joints)
+        chosen = {b.rig_leaf: b.motion_leaf for b in mapping.branches}
+        edits = {r: m for r, m in from_file.limbs.items() if m and chosen.get(r) != m}
+        left: frozenset[str] = frozenset()
+        if edits:
+            # A limb edited to one of its alternatives: map it onto that clip
+            # branch. Joint lines still as the tool wrote them do not undo it.
+            before = dict(zip(mapping.rig_joints, mapping.source_names, strict=True))
+            mapping = map_skeletons(target, low_of_joint, low_parents, comps, source, forced=edits)
+            after = dict(zip(mapping.rig_joints, mapping.source_names, strict=True))
+            left = frozenset(
+                r for r, s in from_file.joints.items() if s == before[r] and after[r] != s
+            )
+        mapping = apply_overrides(mapping, from_file.joints, left)
         per_joint = from_file.joint_limits
         warnings.extend(f"{os.fspath(mapping_file)}: {n}" for n in mapping.notes)
     t["mapping"] = time.perf_counter() - t0

@@ -62,6 +62,8 @@ class BranchMatch:
     pairs: tuple[tuple[int, int], ...]  # (rig node, animation node) assigned by the DP
     kept: bool  # survived the reduction to one mapping per low-resolution limb
     limb: int  # index of its low-resolution branch
+    # The next best animation branches: (leaf joint, Q), cheapest first.
+    alternatives: tuple[tuple[str, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -201,6 +203,7 @@ def map_skeletons(
     rig_components: list[np.ndarray],
     motion: MapTree,
     weights: tuple[float, float, float, float, float] = tolerances.MAPPING_WEIGHTS,
+    forced: dict[str, str] | None = None,
 ) -> JointMapping:
     """Map the rig's joints onto the animation skeleton's (method 5).
 
@@ -218,8 +221,14 @@ def map_skeletons(
         The animation skeleton.
     weights : (a1, ..., a5)
         Node-cost weights.
+    forced : {rig leaf: animation leaf}, optional
+        Rig branches to map onto the named animation branch whatever it costs
+        (a person's choice from a mapping file's ranked alternatives); they are
+        kept and assigned first.
     """
     a1, a2, a3, a4, a5 = weights
+    forced = forced or {}
+    m_index = {n: j for j, n in enumerate(motion.names)}
     r_deg, r_bet = tree_centralities(rig.parents)
     m_deg, m_bet = tree_centralities(motion.parents)
     # Branch-independent node costs, (K, J).
@@ -236,8 +245,11 @@ def map_skeletons(
     r_along = [along(rig, b) for b in r_br]
     m_along = [along(motion, b) for b in m_br]
     best: list[tuple[float, int, list[tuple[int, int]]]] = []
+    ranked: list[list[tuple[float, int]]] = []
     for i, rb in enumerate(r_br):
         choice = (np.inf, -1, [])
+        costs: list[tuple[float, int]] = []
+        want = forced.get(rig.names[int(rb[-1])])
         for j, mb in enumerate(m_br):
             c = base[np.ix_(rb, mb)] + a2 * np.abs(r_along[i][:, None] - m_along[j][None, :])
             if len(rb) <= len(mb):
@@ -256,9 +268,19 @@ def map_skeletons(
                 # with a left one.
                 if r_side[rb[-1]] != m_side[mb[-1]]:
                     q += a1 * tolerances.MAPPING_SIDE_PENALTY
-            if q < choice[0] - 1e-12:
+            if rig.grounded is not None and motion.grounded is not None:
+                # Ours: a leg carries the body to the ground, an arm does not,
+                # whatever their heights (a toy's arms hang where a knee would be).
+                if bool(rig.grounded[rb[-1]]) != bool(motion.grounded[mb[-1]]):
+                    q += a1 * tolerances.MAPPING_GROUND_PENALTY
+            costs.append((q, j))
+            if want is not None:
+                if m_index.get(want) == int(mb[-1]):
+                    choice = (q, j, pairs)
+            elif q < choice[0] - 1e-12:
                 choice = (q, j, pairs)
         best.append(choice)
+        ranked.append(sorted(costs))
 
     # Reduction: one mapping per low-resolution branch (limb). Every low branch
     # holds the low root, so a rig branch's limb is the low branch it shares the
@@ -296,8 +318,72 @@ def map_skeletons(
         if members:
             kept[min(members, key=rank)] = True
 
+    # Ours: a limb attached above the middle of the trunk's top joint (a toy's
+    # ears, antennae or horns on its head) has no counterpart among a clip's
+    # limbs, which leave the trunk below its head; it follows its parent.
+    r_limb = _limb_roots(rig)
+    top = _trunk_top(rig)
+    if top >= 0:
+        centre_y = _centroids(rig)[top, 1]
+        for i in np.flatnonzero(kept).tolist():
+            first = int(r_limb[int(r_br[i][-1])])
+            if first >= 0 and rig.parents[first] == top and rig.positions[first, 1] > centre_y:
+                kept[i] = False
+
+    # Ours: one rig limb per clip limb. A clip limb (an arm, a leg: the subtree
+    # from its first joint off the mirror plane) drives the rig limb that
+    # matches it best; another rig limb that chose it has no counterpart in the
+    # clip and follows its parent (a toy's ears are not a second pair of arms).
+    # Legs are the exception: every rig limb that reaches the ground may walk
+    # with a clip leg (a spider's eight legs with a biped's two).
+    # Without ground facts (trees made by hand) the paper's sharing stands. A
+    # clip's limbs leave its trunk below the head, so the rig limbs that leave
+    # the trunk lowest choose first (a toy's arms may hang from its big head,
+    # but hair on the head is no arm when the body has arms of its own), ties
+    # in order of cost.
+    m_limb = _limb_roots(motion)
+    claimed: set[int] = set()
+    grounds_known = rig.grounded is not None and motion.grounded is not None
+
+    def attach_y(i: int) -> float:
+        first = int(r_limb[int(r_br[i][-1])])
+        return float(rig.positions[first, 1]) if first >= 0 else np.inf
+
+    contest = sorted(np.flatnonzero(kept).tolist(), key=lambda i: (attach_y(i), rank(i)))
+    for i in contest if grounds_known else []:
+        leaf, m_leaf = int(r_br[i][-1]), int(m_br[best[i][1]][-1])
+        limb = int(m_limb[m_leaf])
+        if limb < 0:
+            continue
+        # A leg on the clip leg's side of the mirror plane: the legs of a
+        # many-legged model walk together; a cape or a tail reaching the ground
+        # on the plane is no leg.
+        walking = (
+            bool(rig.grounded[leaf])
+            and bool(motion.grounded[m_leaf])
+            and r_side[leaf] == m_side[m_leaf]
+        )
+        if limb in claimed and not walking:
+            kept[i] = False
+        claimed.add(limb)
+
+    # Ours: a leg leaves the trunk at its first joint, in the rig as in the
+    # clip, so a rig leg's first joint takes one of the clip leg's first two
+    # joints (the hip joint, or the thigh below it), whichever costs less, where
+    # the positions put it deeper (a toy's short leg, its pivot where a human
+    # knee is). Arms are left to the positions: anchored at the shoulder, a
+    # toy's T-posed arm is held out by the joint limits (docs/mapping.md).
+    if grounds_known:
+        for i in np.flatnonzero(kept).tolist():
+            if motion.grounded[int(m_br[best[i][1]][-1])]:
+                best[i] = _anchor_limb(best[i], r_br[i], m_br, r_limb, m_limb, motion.parents, base)
+
+    # A person's choice stands: forced branches are kept, and assigned first.
+    is_forced = [rig.names[int(rb[-1])] in forced and best[i][1] >= 0 for i, rb in enumerate(r_br)]
+    kept |= np.array(is_forced, bool)
+
     # Winner takes all: assign in order of increasing cost, first assignment stays.
-    order = sorted(np.flatnonzero(kept).tolist(), key=rank)
+    order = sorted(np.flatnonzero(kept).tolist(), key=lambda i: (not is_forced[i], rank(i)))
     source = np.full(rig.n, -1, np.int64)
     for i in order:
         for r, m in best[i][2]:
@@ -312,11 +398,88 @@ def map_skeletons(
             pairs=tuple(best[i][2]),
             kept=bool(kept[i]),
             limb=limb_of[i],
+            alternatives=_alternatives(ranked[i], best[i][1], m_br, motion.names),
         )
         for i, rb in enumerate(r_br)
     )
     origin = tuple("auto" if s >= 0 else "" for s in source.tolist())
     return JointMapping(rig.names, motion.names, source, origin, records)
+
+
+def _anchor_limb(
+    choice: tuple[float, int, list[tuple[int, int]]],
+    rb: np.ndarray,
+    m_br: list[np.ndarray],
+    r_limb: np.ndarray,
+    m_limb: np.ndarray,
+    m_parents: np.ndarray,
+    base: np.ndarray,
+) -> tuple[float, int, list[tuple[int, int]]]:
+    """*choice* with the rig limb's first joint on one of the clip limb's first two joints."""
+    q, j, pairs = choice
+    if j < 0:
+        return choice
+    first = int(r_limb[int(rb[-1])])
+    mb = m_br[j]
+    root = int(m_limb[int(mb[-1])])
+    if first < 0 or root < 0:
+        return choice
+    on_branch = mb.tolist()
+    if root not in on_branch:
+        return choice
+    k = on_branch.index(root)
+    heads = on_branch[k : k + 2]
+    out = []
+    for r, mm in pairs:
+        if r == first and mm not in heads and on_branch.index(mm) > k:
+            mm = min(heads, key=lambda h: (base[r, h], h))
+        out.append((r, mm))
+    # Keep the pairs in order along both branches (later rig joints stay deeper).
+    return q, j, out
+
+
+def _alternatives(
+    ranked: list[tuple[float, int]], chosen: int, m_br: list[np.ndarray], names: tuple[str, ...]
+) -> tuple[tuple[str, float], ...]:
+    """The three cheapest animation branches after the chosen one, one per leaf joint."""
+    out: list[tuple[str, float]] = []
+    for q, j in ranked:
+        leaf = names[int(m_br[j][-1])]
+        if j == chosen or any(leaf == n for n, _ in out) or not np.isfinite(q):
+            continue
+        out.append((leaf, float(q)))
+        if len(out) == 3:
+            break
+    return tuple(out)
+
+
+def _centroids(tree: MapTree) -> np.ndarray:
+    """(N, 3) the middle of each node's own extent: halfway from its pivot to its tip."""
+    return tree.positions if tree.tips is None else (tree.positions + tree.tips) / 2.0
+
+
+def _trunk_top(tree: MapTree) -> int:
+    """The trunk's top: the node on the mirror plane whose middle is highest (-1: none)."""
+    on_plane = np.flatnonzero(_sides(tree) == 0)
+    if on_plane.size == 0:
+        return -1
+    return int(on_plane[np.argmax(_centroids(tree)[on_plane, 1])])
+
+
+def _limb_roots(tree: MapTree) -> np.ndarray:
+    """(N,) for each node, the first node off the mirror plane on its path from the root (-1: none).
+
+    A clip's arm is the subtree of its first sided joint (``RightShoulder``,
+    ``RHipJoint``); joints on the mirror plane (hips, spine, neck, head) belong
+    to no limb.
+    """
+    side = _sides(tree)
+    out = np.full(tree.n, -1, np.int64)
+    for j, p in enumerate(tree.parents.tolist()):
+        if side[j] == 0:
+            continue
+        out[j] = out[p] if p >= 0 and out[p] >= 0 and side[p] == side[j] else j
+    return out
 
 
 def _sides(tree: MapTree) -> np.ndarray:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from usdrig.errors import InputError
@@ -50,7 +50,9 @@ def mapping_to_json(
         "parent). joint_limits: rig joint -> geometry (turns only as far as its parts "
         "stay attached) or none (turns as the clip says); listed: the joints the limits "
         "held back, unlisted joints take --joint-limits. Edit a value and pass the file "
-        "back with --mapping.",
+        "back with --mapping. limbs: each rig branch (by its leaf joint), the clip branch "
+        "it follows (motion_leaf) and the next best ones with their costs (alternatives); "
+        "put an alternative's motion_leaf in motion_leaf to map that limb onto it.",
         "joints": {r: s for r, s in zip(mapping.rig_joints, mapping.source_names, strict=True)},
         "joint_limits": {r: "geometry" for r in limited},
         "limbs": [
@@ -59,6 +61,9 @@ def mapping_to_json(
                 "motion_leaf": b.motion_leaf,
                 "cost": round(b.cost, 6),
                 "kept": b.kept,
+                "alternatives": [
+                    {"motion_leaf": leaf, "cost": round(q, 6)} for leaf, q in b.alternatives
+                ],
             }
             for b in mapping.branches
         ],
@@ -72,6 +77,7 @@ class MappingFile:
 
     joints: dict[str, str]  # rig joint -> animation joint that drives it, "" = none
     joint_limits: dict[str, str]  # rig joint -> "geometry" or "none" (may be empty)
+    limbs: dict[str, str] = field(default_factory=dict)  # rig leaf -> animation leaf
 
 
 def read_mapping_file(
@@ -143,7 +149,28 @@ def read_mapping_file(
                 where=f'"joint_limits" / {r!r}',
                 hint='use "geometry" or "none"',
             )
-    return MappingFile(out, dict(limits))
+    limbs: dict[str, str] = {}
+    entries = doc.get("limbs", [])
+    if not isinstance(entries, list):
+        raise InputError('"limbs" must be a list of {"rig_leaf", "motion_leaf"} objects', file=p)
+    for k, entry in enumerate(entries):
+        leaf = entry.get("rig_leaf") if isinstance(entry, dict) else None
+        chosen = entry.get("motion_leaf") if isinstance(entry, dict) else None
+        if not isinstance(leaf, str) or not isinstance(chosen, str):
+            raise InputError(
+                'a limb needs "rig_leaf" and "motion_leaf" strings', file=p, where=f'"limbs"[{k}]'
+            )
+        if leaf not in rig_set:
+            raise _unknown_rig_joint(p, "limbs", leaf, rig_joints)
+        if chosen and chosen not in motion_set:
+            raise InputError(
+                f"animation joint {chosen!r} is not in the motion's skeleton",
+                file=p,
+                where=f'"limbs"[{k}] / "motion_leaf"',
+                hint="use one of the limb's alternatives, or a leaf joint of the clip",
+            )
+        limbs[leaf] = chosen
+    return MappingFile(out, dict(limits), limbs)
 
 
 def _unknown_rig_joint(p: Path, key: str, name: str, rig_joints: tuple[str, ...]) -> InputError:
@@ -156,13 +183,20 @@ def _unknown_rig_joint(p: Path, key: str, name: str, rig_joints: tuple[str, ...]
     )
 
 
-def apply_overrides(mapping: JointMapping, overrides: dict[str, str]) -> JointMapping:
-    """The mapping with the file's joints replaced; joints the file does not list stay."""
+def apply_overrides(
+    mapping: JointMapping, overrides: dict[str, str], left: frozenset[str] = frozenset()
+) -> JointMapping:
+    """The mapping with the file's joints replaced; joints the file does not list stay.
+
+    *left*: joints the file lists but that keep the mapping as it is (their line
+    is what the tool wrote, and a limb edit moved them); they are not reported
+    as missing.
+    """
     index = {n: i for i, n in enumerate(mapping.motion_joints)}
     source = mapping.source.copy()
     origin = list(mapping.origin)
     for k, name in enumerate(mapping.rig_joints):
-        if name in overrides:
+        if name in overrides and name not in left:
             s = overrides[name]
             source[k] = index[s] if s else -1
             origin[k] = "file"
@@ -171,7 +205,8 @@ def apply_overrides(mapping: JointMapping, overrides: dict[str, str]) -> JointMa
     if missing:
         notes = (
             *notes,
-            f"mapping file lists {len(overrides)} of {len(mapping.rig_joints)} joints; "
+            f"mapping file lists {len(overrides) - len(left & set(overrides))} of "
+            f"{len(mapping.rig_joints)} joints; "
             f"the other {len(missing)} keep the automatic mapping (e.g. {missing[0]})",
         )
     return JointMapping(

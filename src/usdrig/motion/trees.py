@@ -32,6 +32,7 @@ __all__ = [
     "motion_subtree",
     "reference_pose",
     "rig_frame",
+    "rig_grounded",
     "rig_map_tree",
 ]
 
@@ -50,6 +51,9 @@ class MapTree:
     # (N,) -1, 0, +1: the side of the mirror plane each node's limb is on, when
     # known better than from this pose's tips (a clip's joint names). None: from tips.
     sides: np.ndarray | None = None
+    # (N,) bool: the node's geometry (rig) or end site (clip) reaches the ground
+    # in the standing pose (tolerances.MAPPING_GROUND_REACH). None: unknown.
+    grounded: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.names)
@@ -57,6 +61,8 @@ class MapTree:
             raise ValueError("MapTree arrays disagree in length")
         if self.tips is not None and self.tips.shape != (n, 3):
             raise ValueError("MapTree tips must be (N, 3)")
+        if self.grounded is not None and self.grounded.shape != (n,):
+            raise ValueError("MapTree grounded must be (N,)")
         if n and (int((self.parents < 0).sum()) != 1 or self.parents[0] >= 0):
             raise ValueError("a MapTree has one root, first")
         if n and np.any(self.parents >= np.arange(n)):
@@ -177,6 +183,17 @@ def rig_map_tree(rig: Rig, frame: RigFrame) -> MapTree:
         positions=(frame.pivots - origin) / frame.height,
         share=frame.area / total,
         tips=(tips - origin) / frame.height,
+        grounded=rig_grounded(frame),
+    )
+
+
+def rig_grounded(frame: RigFrame) -> np.ndarray:
+    """(K,) bool: the joints whose parts reach the model's lowest point (rest pose)."""
+    reach = frame.ground + tolerances.MAPPING_GROUND_REACH * frame.height
+    return (
+        np.array([s.shape[0] > 0 and float(s[:, 1].min()) <= reach for s in frame.support], bool)
+        if frame.support
+        else np.zeros(frame.pivots.shape[0], bool)
     )
 
 
@@ -208,8 +225,15 @@ def motion_subtree(motion: Motion, hips: int | None = None) -> np.ndarray:
     return np.flatnonzero(top == best)
 
 
-def motion_map_tree(motion: Motion, frame: MotionFrame, joints: np.ndarray) -> MapTree:
-    """The clip's skeleton (the joints *joints*) as a :class:`MapTree`."""
+def motion_map_tree(
+    motion: Motion, frame: MotionFrame, joints: np.ndarray, standing: MotionFrame | None = None
+) -> MapTree:
+    """The clip's skeleton (the joints *joints*) as a :class:`MapTree`.
+
+    Positions come from the pose ``frame.reference_frame``; which joints reach
+    the ground from the standing pose ``standing.reference_frame`` (default:
+    the same pose).
+    """
     sk = motion.skeleton
     all_pos, ends = reference_pose(motion, frame)
     # A frame of the clip may face elsewhere than its reference pose: turn the
@@ -257,7 +281,25 @@ def motion_map_tree(motion: Motion, frame: MotionFrame, joints: np.ndarray) -> M
         share=share,
         tips=(tips - origin) / height,
         sides=np.where(np.isnan(named), by_pose, named),
+        grounded=_clip_grounded(motion, standing or frame, joints),
     )
+
+
+def _clip_grounded(motion: Motion, frame: MotionFrame, joints: np.ndarray) -> np.ndarray:
+    """(N,) bool: the joints with an end site near the lowest one of the standing pose."""
+    sk = motion.skeleton
+    pos, ends = reference_pose(motion, frame)
+    out = np.zeros(len(joints), bool)
+    mine = np.isin(sk.end_site_parents, joints)
+    if not mine.any():
+        return out
+    y = ends[mine, 1]
+    height = frame.height if frame.height > 0 else float(np.ptp(pos[joints, 1])) or 1.0
+    near = y <= float(y.min()) + tolerances.MAPPING_GROUND_REACH * height
+    index = {int(j): i for i, j in enumerate(joints.tolist())}
+    for parent in sk.end_site_parents[mine][near].tolist():
+        out[index[int(parent)]] = True
+    return out
 
 
 def _face_left_to_x(pos: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
