@@ -322,9 +322,18 @@ def rig(
         say(f"wrote {target}")
     if map_target is not None and animated is not None:
         names = animated.rig.joint_names
-        limited = tuple(names[j] for j in animated.retargeted.held_back.tolist())
+        rt = animated.retargeted
+        limited = tuple(names[j] for j in rt.held_back.tolist())
+        held = {
+            names[j]: (float(rt.held_degrees[j]), float((rt.kept[:, j] < 0.99).mean()))
+            for j in rt.held_back.tolist()
+        }
         text = mapping_to_json(
-            animated.mapping, model=model_text, motion=os.fspath(motion), limited=limited
+            animated.mapping,
+            model=model_text,
+            motion=os.fspath(motion),
+            limited=limited,
+            held=held,
         )
         write_text_atomic(map_target, text)
         say(f"wrote {map_target}")

@@ -560,10 +560,16 @@ def run_main_job(args: argparse.Namespace, con: Console) -> int:
     )
     info = res.rig.info
     frames = an.retargeted.animation.n_frames
+    rt = an.retargeted
+    most = (
+        f" (up to {float(rt.held_degrees.max()):.0f} degrees)"
+        if rt.limited_joints and rt.held_degrees is not None
+        else ""
+    )
     summary = (
         f"wrote {args.out}: {info['components']} components, {res.rig.n_joints} joints, "
-        f"{res.mapping.n_mapped} mapped, {an.retargeted.limited_joints} held back by joint "
-        f"limits, {frames} frames at {an.retargeted.animation.fps:g} fps, "
+        f"{res.mapping.n_mapped} mapped, {rt.limited_joints} held back by joint "
+        f"limits{most}, {frames} frames at {rt.animation.fps:g} fps, "
         f"{len(res.warnings)} warnings"
     )
     if args.preview is not None:

@@ -252,3 +252,26 @@ def test_mapping_file_sets_limits_per_joint(shared_data: Path, tmp_path: Path) -
     (tmp_path / "one.json").write_text(json.dumps({**doc, "joint_limits": {held[-1]: "geometry"}}))
     one = rig(model, walk, mapping=tmp_path / "one.json", options=Options(joint_limits="none"))
     assert [names[j] for j in one.animated.retargeted.held_back.tolist()] == [held[-1]]
+
+
+def test_mapping_file_says_how_far_the_limits_held_each_joint_back(
+    shared_data: Path, tmp_path: Path
+) -> None:
+    """Every joint the limits held back is listed with the most degrees cut and how often."""
+    import json
+
+    model = shared_data / "meshes" / "kenney-mini" / "character-male-a.glb"
+    walk = shared_data / "motion" / "clips" / "cmu_12_01_walk.bvh"
+    out = tmp_path / "map.json"
+    res = rig(model, walk, mapping_output=out)
+    doc = json.loads(out.read_text())
+    assert set(doc["held_back"]) == set(doc["joint_limits"]) and doc["held_back"]
+    rt = res.animated.retargeted
+    names = res.animated.rig.joint_names
+    for name, held in doc["held_back"].items():
+        j = names.index(name)
+        assert 0.0 < held["frames"] <= 1.0
+        assert held["max_degrees"] == round(float(rt.held_degrees[j]), 2) > 0.0
+    # Joints not held back were cut by less than a degree's worth of rounding.
+    free = [j for j in range(len(names)) if names[j] not in doc["held_back"]]
+    assert all(rt.held_degrees[j] < 2.0 for j in free)

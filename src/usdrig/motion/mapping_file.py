@@ -35,11 +35,14 @@ def mapping_to_json(
     model: str = "",
     motion: str = "",
     limited: tuple[str, ...] = (),
+    held: dict[str, tuple[float, float]] | None = None,
 ) -> str:
     """The mapping as JSON a person can read and edit (sorted keys, one joint per line).
 
     *limited* names the joints the joint limits held back; the file lists them
     under ``"joint_limits"`` as ``"geometry"``, for a person to set to ``"none"``.
+    *held* says by how much: {joint: (the most degrees cut from its turn, the
+    share of frames cut)}, listed under ``"held_back"`` (information only).
     """
     doc = {
         "format": MAPPING_FORMAT,
@@ -49,12 +52,18 @@ def mapping_to_json(
         "about": 'joints: rig joint -> animation joint that drives it ("" = follows its '
         "parent). joint_limits: rig joint -> geometry (turns only as far as its parts "
         "stay attached) or none (turns as the clip says); listed: the joints the limits "
-        "held back, unlisted joints take --joint-limits. Edit a value and pass the file "
-        "back with --mapping. limbs: each rig branch (by its leaf joint), the clip branch "
-        "it follows (motion_leaf) and the next best ones with their costs (alternatives); "
-        "put an alternative's motion_leaf in motion_leaf to map that limb onto it.",
+        "held back, unlisted joints take --joint-limits; held_back says by how much (the "
+        "most degrees the limits cut from the joint's turn, the share of frames they cut). "
+        "Edit a value and pass the file back with --mapping. limbs: each rig branch (by "
+        "its leaf joint), the clip branch it follows (motion_leaf) and the next best "
+        "ones with their costs (alternatives); put an alternative's motion_leaf in "
+        "motion_leaf to map that limb onto it.",
         "joints": {r: s for r, s in zip(mapping.rig_joints, mapping.source_names, strict=True)},
         "joint_limits": {r: "geometry" for r in limited},
+        "held_back": {
+            r: {"max_degrees": round(d, 2), "frames": round(share, 4)}
+            for r, (d, share) in (held or {}).items()
+        },
         "limbs": [
             {
                 "rig_leaf": b.rig_leaf,

@@ -114,6 +114,8 @@ class RetargetResult:
     scale: float  # target units per clip unit (hip-height ratio)
     # (F, K) fraction of each joint's turn (its angle) the joint limits kept; 1: all
     kept: np.ndarray | None = None
+    # (K,) the most each joint's turn relative to its parent was cut, degrees
+    held_degrees: np.ndarray | None = None
 
     @property
     def held_back(self) -> np.ndarray:
@@ -208,6 +210,7 @@ def retarget(
     root_src = int(src[0]) if src[0] >= 0 else int(motion_joints[0])
     hold = tolerances.ATTACHMENT_TOLERANCE * rig_frame_.height
     kept = np.ones((k, f))
+    held_deg = np.zeros(k)
     # Joint limits are solved 30 times a second and interpolated between.
     stride = max(1, round(motion.fps / 30.0))
     for t in range(k):
@@ -248,10 +251,12 @@ def retarget(
             if p >= 0 and limited[t] and rig_frame_.meeting[t] is not None:
                 # Joint limits from geometry: the turn relative to the parent,
                 # scaled down until the parts still meet.
+                asked = _turn_degrees(w_rot[p], w_rot[t])
                 w_rot[t], frac = limit_rotations(
                     w_rot[p], w_rot[t], piv[t], rig_frame_.meeting[t], hold, stride=stride
                 )
                 kept[t] = frac
+                held_deg[t] = float(((1.0 - frac) * asked).max()) if f else 0.0
         if p < 0:
             disp = _root_travel(pos, ends, root_src, ref_pos, frame.ground) * scale
             if root_motion == "in-place":
@@ -274,7 +279,15 @@ def retarget(
         np.moveaxis(w_pos, 0, 1),
         scale,
         np.ascontiguousarray(kept.T),
+        held_deg,
     )
+
+
+def _turn_degrees(parent: np.ndarray, child: np.ndarray) -> np.ndarray:
+    """(F,) the angle of each frame's turn of *child* relative to *parent*, degrees."""
+    rel = mul33(parent, child, transpose_a=True)
+    cos = (np.trace(rel, axis1=-2, axis2=-1) - 1.0) / 2.0
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
 
 
 def _ground_correction(
