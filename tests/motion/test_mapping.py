@@ -348,3 +348,8 @@ def test_limbs_list_ranked_alternatives_and_take_one_back(tmp_path) -> None:
     assert changed, "the edited limb follows its alternative"
     assert after[leg["rig_leaf"]] != before[leg["rig_leaf"]]
     assert not edited.mapping.notes  # every joint listed: no note about missing ones
+    # A limb pointed at a joint that ends no clip branch is refused, not dropped.
+    leg["motion_leaf"] = first.mapping.motion_joints[0]  # the clip's root
+    out.write_text(json.dumps(doc))
+    with pytest.raises(InputError, match="is not a leaf joint of the clip's tree"):
+        rig(robot, walk, mapping=out)

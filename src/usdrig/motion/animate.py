@@ -18,7 +18,7 @@ from usdrig import tolerances
 from usdrig.errors import InputError
 from usdrig.io.clip import Motion
 from usdrig.motion.frame import MotionFrame, motion_frame
-from usdrig.motion.mapping import JointMapping, map_skeletons, tree_centralities
+from usdrig.motion.mapping import JointMapping, branches, map_skeletons, tree_centralities
 from usdrig.motion.mapping_file import apply_overrides, read_mapping_file
 from usdrig.motion.retarget import RetargetResult, retarget
 from usdrig.motion.trees import RigFrame, motion_map_tree, motion_subtree, rig_frame, rig_map_tree
@@ -245,6 +245,19 @@ def animate(
         from_file = read_mapping_file(mapping_file, target.names, source.names)
         chosen = {b.rig_leaf: b.motion_leaf for b in mapping.branches}
         edits = {r: m for r, m in from_file.limbs.items() if m and chosen.get(r) != m}
+        # An edit names a rig branch and a clip branch by their leaf joints.
+        rig_leaves = {target.names[int(b[-1])] for b in branches(target.parents)}
+        clip_leaves = {source.names[int(b[-1])] for b in branches(source.parents)}
+        for r, m in edits.items():
+            bad = r if r not in rig_leaves else m if m not in clip_leaves else None
+            if bad is not None:
+                whose = "the rig" if bad == r else "the clip's tree"
+                raise InputError(
+                    f"limb {r!r} cannot follow {m!r}: {bad!r} is not a leaf joint of {whose}",
+                    file=mapping_file,
+                    where='"limbs"',
+                    hint="use a motion_leaf from the limb's alternatives",
+                )
         left: frozenset[str] = frozenset()
         if edits:
             # A limb edited to one of its alternatives: map it onto that clip

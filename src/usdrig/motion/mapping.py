@@ -37,9 +37,11 @@ their horizontal centre at the origin. Then, as in the paper:
    vertices to the nearest mapped ancestor; following the parent rigidly moves
    every vertex the same way and keeps the joints for an animator.
 
-A rig with more limbs than the animation gets several limbs driven by one
-animation limb (several rig branches pick the same animation branch); extra
-animation limbs drive nothing.
+A rig with more limbs than the animation: without ground facts (the paper's
+case) several rig limbs may be driven by one animation limb; with them (the
+pipeline), only legs on the clip leg's side share it, and the other extra rig
+limbs follow their parent (see the rules in :func:`map_skeletons` and
+``docs/mapping.md``). Extra animation limbs drive nothing.
 """
 
 from __future__ import annotations
@@ -331,41 +333,38 @@ def map_skeletons(
                 kept[i] = False
 
     # Ours: one rig limb per clip limb. A clip limb (an arm, a leg: the subtree
-    # from its first joint off the mirror plane) drives the rig limb that
-    # matches it best; another rig limb that chose it has no counterpart in the
-    # clip and follows its parent (a toy's ears are not a second pair of arms).
-    # Legs are the exception: every rig limb that reaches the ground may walk
-    # with a clip leg (a spider's eight legs with a biped's two).
-    # Without ground facts (trees made by hand) the paper's sharing stands. A
-    # clip's limbs leave its trunk below the head, so the rig limbs that leave
-    # the trunk lowest choose first (a toy's arms may hang from its big head,
-    # but hair on the head is no arm when the body has arms of its own), ties
-    # in order of cost.
+    # from its first joint off the mirror plane) drives one rig limb; another
+    # rig limb that chose it has no counterpart in the clip and follows its
+    # parent (a toy's ears are not a second pair of arms). A clip's limbs leave
+    # its trunk below the head, so the rig limbs that leave the trunk lowest
+    # choose first (a toy's arms may hang from its big head, but hair on the
+    # head is no arm when the body has arms of its own), ties in order of cost.
+    # Legs that reach the ground on the clip leg's side share it (a spider's
+    # eight legs walk with a biped's two); a cape or a tail reaching the ground
+    # on the mirror plane is no leg. Without ground facts (trees made by hand)
+    # the paper's sharing stands.
     m_limb = _limb_roots(motion)
-    claimed: set[int] = set()
     grounds_known = rig.grounded is not None and motion.grounded is not None
+    if grounds_known:
 
-    def attach_y(i: int) -> float:
-        first = int(r_limb[int(r_br[i][-1])])
-        return float(rig.positions[first, 1]) if first >= 0 else np.inf
+        def attach_y(i: int) -> float:
+            first = int(r_limb[int(r_br[i][-1])])
+            return float(rig.positions[first, 1]) if first >= 0 else np.inf
 
-    contest = sorted(np.flatnonzero(kept).tolist(), key=lambda i: (attach_y(i), rank(i)))
-    for i in contest if grounds_known else []:
-        leaf, m_leaf = int(r_br[i][-1]), int(m_br[best[i][1]][-1])
-        limb = int(m_limb[m_leaf])
-        if limb < 0:
-            continue
-        # A leg on the clip leg's side of the mirror plane: the legs of a
-        # many-legged model walk together; a cape or a tail reaching the ground
-        # on the plane is no leg.
-        walking = (
-            bool(rig.grounded[leaf])
-            and bool(motion.grounded[m_leaf])
-            and r_side[leaf] == m_side[m_leaf]
-        )
-        if limb in claimed and not walking:
-            kept[i] = False
-        claimed.add(limb)
+        claimed: set[int] = set()
+        for i in sorted(np.flatnonzero(kept).tolist(), key=lambda i: (attach_y(i), rank(i))):
+            leaf, m_leaf = int(r_br[i][-1]), int(m_br[best[i][1]][-1])
+            limb = int(m_limb[m_leaf])
+            if limb < 0:
+                continue
+            walking = (
+                bool(rig.grounded[leaf])
+                and bool(motion.grounded[m_leaf])
+                and r_side[leaf] == m_side[m_leaf]
+            )
+            if limb in claimed and not walking:
+                kept[i] = False
+            claimed.add(limb)
 
     # Ours: a leg leaves the trunk at its first joint, in the rig as in the
     # clip, so a rig leg's first joint takes one of the clip leg's first two
@@ -376,7 +375,7 @@ def map_skeletons(
     if grounds_known:
         for i in np.flatnonzero(kept).tolist():
             if motion.grounded[int(m_br[best[i][1]][-1])]:
-                best[i] = _anchor_limb(best[i], r_br[i], m_br, r_limb, m_limb, motion.parents, base)
+                best[i] = _anchor_limb(best[i], r_br[i], m_br, r_limb, m_limb, base)
 
     # A person's choice stands: forced branches are kept, and assigned first.
     is_forced = [rig.names[int(rb[-1])] in forced and best[i][1] >= 0 for i, rb in enumerate(r_br)]
@@ -412,7 +411,6 @@ def _anchor_limb(
     m_br: list[np.ndarray],
     r_limb: np.ndarray,
     m_limb: np.ndarray,
-    m_parents: np.ndarray,
     base: np.ndarray,
 ) -> tuple[float, int, list[tuple[int, int]]]:
     """*choice* with the rig limb's first joint on one of the clip limb's first two joints."""
@@ -434,7 +432,8 @@ def _anchor_limb(
         if r == first and mm not in heads and on_branch.index(mm) > k:
             mm = min(heads, key=lambda h: (base[r, h], h))
         out.append((r, mm))
-    # Keep the pairs in order along both branches (later rig joints stay deeper).
+    # Moving the first joint up the clip branch keeps the pairs in order: the
+    # rig joints after it were already deeper. Q stays the trellis's cost.
     return q, j, out
 
 
