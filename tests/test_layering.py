@@ -124,10 +124,11 @@ def test_array_stages_do_not_use_pxr(graph: nx.DiGraph) -> None:
 
 
 def test_readers_author_nothing(graph: nx.DiGraph) -> None:
-    """io reads: it imports no writer (usdrig.usd) and the USD reader opens stages, never saves."""
-    text = (SRC / "io" / "usd.py").read_text()
-    for call in (".Save(", ".Export(", "CreateNew(", "DefinePrim("):
-        assert call not in text, f"usdrig.io.usd calls {call}: readers must not author"
+    """io reads: no reader module saves, exports or defines anything on a stage."""
+    for path in sorted((SRC / "io").glob("*.py")):
+        text = path.read_text()
+        for call in (".Save(", ".Export(", "CreateNew(", "DefinePrim("):
+            assert call not in text, f"usdrig.io.{path.stem} calls {call}: readers must not author"
 
 
 def test_the_checker_catches_an_upward_import(tmp_path: Path) -> None:

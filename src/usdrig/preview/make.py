@@ -28,6 +28,7 @@ from usdrig.preview.sheet import (
     Markers,
     Segments,
     framing,
+    join_cells,
     palette,
     parse_size,
     parse_views,
@@ -95,10 +96,6 @@ def _metadata(source: str, times: Sequence[float | None], views: Sequence[str]) 
     }
 
 
-def _sheet(cells: list[list[np.ndarray]]) -> np.ndarray:
-    return np.concatenate([np.concatenate(row, axis=1) for row in cells], axis=0)
-
-
 def preview_stage(
     stage: Usd.Stage | str | os.PathLike[str],
     output: str | os.PathLike[str] | None = None,
@@ -147,17 +144,17 @@ def preview_stage(
     names = tuple(v.name for v in view_list)
     written: list[Path] = []
     if sequence is None:
-        pixels = _sheet(render_cells(posed.frames, fr))
+        pixels = join_cells(render_cells(posed.frames, fr))
         if out is not None:
             written.append(write_image(out, pixels, _metadata(source, shown, names)))
         return PreviewResult(pixels, tuple(written), tuple(shown), names, fr)
     folder = Path(sequence)
     if not folder.is_dir():
         folder.mkdir(parents=True, exist_ok=True)
-    first = None
+    first = np.empty(0)  # the first image is returned; the others are not kept in memory
     for i, (frame, t) in enumerate(zip(posed.frames, shown, strict=True)):
-        pixels = _sheet(render_cells([frame], fr))
-        first = pixels if first is None else first
+        pixels = join_cells(render_cells([frame], fr))
+        first = pixels if i == 0 else first
         name = f"{out.stem}.{i:04d}{out.suffix}"
         written.append(write_image(folder / name, pixels, _metadata(source, [t], names)))
     say(f"wrote {len(written)} images in {folder}")
@@ -208,7 +205,7 @@ def preview_model(
         (Markers(centres, NODE, size=5),),
     )
     fr = framing([frame], view_list, width, height)
-    pixels = _sheet(render_cells([frame], fr))
+    pixels = join_cells(render_cells([frame], fr))
     names = tuple(v.name for v in view_list)
     written = ()
     if out is not None:

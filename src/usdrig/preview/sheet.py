@@ -32,8 +32,8 @@ __all__ = [
     "palette",
     "parse_size",
     "parse_views",
+    "join_cells",
     "render_cells",
-    "render_sheet",
     "to_screen",
 ]
 
@@ -218,7 +218,7 @@ def to_screen(p: np.ndarray, k: int, fr: Framing) -> tuple[np.ndarray, np.ndarra
     return np.stack([x, y], axis=1), v[:, 2]
 
 
-def _cell(frame: Frame, k: int, fr: Framing, label: str) -> np.ndarray:
+def _cell(frame: Frame, normals: np.ndarray, k: int, fr: Framing, label: str) -> np.ndarray:
     """One cell: (height, width, 3) float32."""
     img = np.empty((fr.height, fr.width, 3), np.float32)
     img[:] = BACKGROUND
@@ -228,9 +228,7 @@ def _cell(frame: Frame, k: int, fr: Framing, label: str) -> np.ndarray:
     if tris.size:
         xy, z = to_screen(tris.reshape(-1, 3), k, fr)
         owner, _ = rasterize(xy.reshape(-1, 3, 2), z.reshape(-1, 3), fr.width, fr.height)
-        n = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
-        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
-        lit = _AMBIENT + (1 - _AMBIENT) * np.abs((n @ fr.views[k].rotation.T) @ _LIGHT)
+        lit = _AMBIENT + (1 - _AMBIENT) * np.abs((normals @ fr.views[k].rotation.T) @ _LIGHT)
         shaded = (frame.colors * lit[:, None]).astype(np.float32)
         seen = owner >= 0
         img[seen] = shaded[owner[seen]]
@@ -248,16 +246,21 @@ def _cell(frame: Frame, k: int, fr: Framing, label: str) -> np.ndarray:
     return img
 
 
+def _normals(tris: np.ndarray) -> np.ndarray:
+    """(T, 3) unit normals of world triangles (T, 3, 3); zero-area ones give zero."""
+    n = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+
+
 def render_cells(frames: list[Frame], fr: Framing) -> list[list[np.ndarray]]:
     """``cells[view][frame]``, each (height, width, 3) float32, framed by *fr*."""
+    normals = [_normals(f.triangles) for f in frames]  # once per frame, for every view
     return [
-        [_cell(f, k, fr, f"{v.name} {f.label}") for f in frames] for k, v in enumerate(fr.views)
+        [_cell(f, n, k, fr, f"{v.name} {f.label}") for f, n in zip(frames, normals, strict=True)]
+        for k, v in enumerate(fr.views)
     ]
 
 
-def render_sheet(
-    frames: list[Frame], views: tuple[View, ...], width: int, height: int
-) -> np.ndarray:
-    """The contact sheet: (len(views) * height, len(frames) * width, 3) float32 in [0, 1]."""
-    cells = render_cells(frames, framing(frames, views, width, height))
+def join_cells(cells: list[list[np.ndarray]]) -> np.ndarray:
+    """The sheet: rows of cells side by side, (rows * height, columns * width, 3)."""
     return np.concatenate([np.concatenate(row, axis=1) for row in cells], axis=0)
