@@ -460,3 +460,46 @@ def test_bandai_hips_below_ground_root(clips: dict[str, Motion]) -> None:
 def test_zombie_given_up_agrees(clips: dict[str, Motion]) -> None:
     m = clips["zombie_zup"]
     np.testing.assert_allclose(motion_frame(m, "Z").rotation, motion_frame(m).rotation)
+
+
+def _tilted_biped_clip(names: bool) -> Motion:
+    """The biped leaning: its chest turned 25 degrees about the forward axis in every
+    frame, so that its head ends well left of its hips, and its right arm raised."""
+    up, left = np.array([0.0, 1.0, 0.0]), np.array([1.0, 0.0, 0.0])
+    rows, _fwd = _biped(up, left, names=names)
+    frames = _still_frames(rows, 4)
+    for f in frames:
+        chest = [r[0] for r in rows].index("Chest")
+        f[3 + 3 * chest] = 25.0  # Zrotation, the first rotation channel
+    return _bvh(rows, frames)
+
+
+def test_clip_tree_sides_come_from_names_and_origin_from_the_hips() -> None:
+    """Which side a clip joint is on is structure: a skeleton that names its sides
+    names every joint on a side, so its unnamed joints (spine, head) are on the
+    mirror plane however the pose leans; the tree is placed with its hips at the
+    horizontal origin (the middle of a leaning pose is not the mirror plane)."""
+    from usdrig.motion.trees import motion_map_tree, motion_subtree
+
+    clip = _tilted_biped_clip(names=True)
+    frame = motion_frame(clip)
+    frame = MotionFrame(**{**frame.__dict__, "reference_frame": 0})
+    tree = motion_map_tree(clip, frame, motion_subtree(clip, frame.hips))
+    side = dict(zip(tree.names, tree.sides.tolist(), strict=True))
+    head = tree.names.index("Head")
+    assert abs(tree.tips[head, 0]) > 0.05  # the pose leans: the head is far off the plane
+    assert side["Head"] == side["Chest"] == side["Spine"] == side["Hips"] == 0.0
+    assert side["LeftHand"] == 1.0 and side["RightFoot"] == -1.0
+    np.testing.assert_allclose(tree.positions[0, [0, 2]], 0.0, atol=1e-12)
+
+
+def test_clip_tree_without_side_names_takes_sides_from_the_pose() -> None:
+    from usdrig.motion.trees import motion_map_tree, motion_subtree
+
+    clip = _tilted_biped_clip(names=False)
+    frame = motion_frame(clip)
+    frame = MotionFrame(**{**frame.__dict__, "reference_frame": 0})
+    tree = motion_map_tree(clip, frame, motion_subtree(clip, frame.hips))
+    side = dict(zip(tree.names, tree.sides.tolist(), strict=True))
+    assert side["j0"] == 0.0
+    assert side["Head"] != 0.0  # nothing says otherwise: the leaning head is off the plane

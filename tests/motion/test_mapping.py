@@ -353,3 +353,88 @@ def test_limbs_list_ranked_alternatives_and_take_one_back(tmp_path) -> None:
     out.write_text(json.dumps(doc))
     with pytest.raises(InputError, match="is not a leaf joint of the clip's tree"):
         rig(robot, walk, mapping=out)
+
+
+def test_a_limb_on_a_side_maps_to_the_clips_limb_on_that_side() -> None:
+    """A T-posed rig against a clip pose whose hands reach forward and low: by cost
+    alone (the side penalty included) the rig's long arms went to the clip's head, as
+    George's did against the first frame of a dance; the side is structure and decides."""
+    clip = biped(arm_joints=2)
+    pos = clip.positions.copy()
+    for side, x in (("L", 1.0), ("R", -1.0)):
+        for k in range(2):
+            pos[clip.names.index(f"arm{k}{side}")] = [x * (0.1 - 0.05 * k), 0.45 - 0.1 * k, 0.3]
+            pos[clip.names.index(f"arm{k}{side}"), 2] += 0.15 * k
+    tips = pos.copy()
+    tips[clip.names.index("head"), 1] = 1.0
+    clip = replace(clip, positions=pos, tips=tips, grounded=pos[:, 1] < 0.06)
+    names, parents = ["hips", "chest", "head"], [-1, 0, 1]
+    rpos = [[0, 0.5, 0], [0, 0.75, 0], [0, 0.9, 0]]
+    for s, x in (("L", 1.0), ("R", -1.0)):
+        prev = 1
+        for k in range(4):
+            names.append(f"arm{k}{s}")
+            parents.append(prev)
+            prev = len(names) - 1
+            rpos.append([x * (0.1 + 0.12 * k), 0.8, 0])
+    for s, x in (("L", 1.0), ("R", -1.0)):
+        names += [f"thigh{s}", f"foot{s}"]
+        parents += [0, len(names) - 2]
+        rpos += [[x * 0.1, 0.45, 0], [x * 0.1, 0.05, 0]]
+    rpos = np.array(rpos, float)
+    rtips = rpos.copy()
+    rtips[2, 1] = 1.0
+    for s, x in (("L", 1.0), ("R", -1.0)):
+        rtips[names.index(f"arm3{s}"), 0] = x * 0.55
+    n = len(names)
+    rig = MapTree(tuple(names), np.array(parents), rpos, np.full(n, 1 / n), rtips)
+    rig = replace(rig, grounded=rpos[:, 1] < 0.06)
+    low, low_parents, comps = one_limb_per_joint(rig)
+    m = map_skeletons(rig, low, low_parents, comps, clip)
+    got = dict(zip(m.rig_joints, m.source_names, strict=True))
+    for s in ("L", "R"):
+        arm = [got[f"arm{k}{s}"] for k in range(4)]
+        assert "head" not in arm and any(a.startswith("arm") and a.endswith(s) for a in arm), got
+        branch = next(b for b in m.branches if b.rig_leaf == f"arm3{s}")
+        assert branch.motion_leaf == f"arm1{s}"
+        # The head stays among the ranked alternatives, for a person to choose.
+        assert any(a == "head" for a, _q in branch.alternatives)
+
+
+def test_a_short_legs_joints_below_its_hip_match_the_clips_by_the_trellis() -> None:
+    """RobotExpressive against the CMU walker: its knee at 18 % of its height, the
+    clip's at 34 %. The leg's first joint goes to the clip leg's head and the joints
+    below are matched again below it: shin to knee, foot to foot (not foot to toes)."""
+    cn = ["hips", "hipL", "uplegL", "kneeL", "footL", "toeL", "hipR", "uplegR", "kneeR"]
+    cn += ["footR", "toeR", "spine", "head"]
+    cp = np.array([-1, 0, 1, 2, 3, 4, 0, 6, 7, 8, 9, 0, 11])
+    cpos = [[0, 0.62, 0]]
+    for x in (1.0, -1.0):
+        cpos += [[0, 0.62, 0], [x * 0.09, 0.59, 0], [x * 0.09, 0.34, 0]]
+        cpos += [[x * 0.08, 0.011, 0], [x * 0.08, 0.0, 0.08]]
+    cpos += [[0, 0.8, 0], [0, 0.95, 0]]
+    cpos = np.array(cpos, float)
+    ctips = cpos.copy()
+    ctips[[5, 10], 2] = 0.12
+    ctips[12, 1] = 1.0
+    sides = np.array([0, 1, 1, 1, 1, 1, -1, -1, -1, -1, -1, 0, 0], float)
+    clip = MapTree(tuple(cn), cp, cpos, np.full(13, 1 / 13), ctips, sides=sides)
+    clip = replace(clip, grounded=np.isin(np.arange(13), [5, 10]))
+    rn = ["root", "legL", "shinL", "footL", "legR", "shinR", "footR", "head"]
+    rp = np.array([-1, 0, 1, 2, 0, 4, 5, 0])
+    rpos = [[0, 0.44, 0]]
+    for x in (1.0, -1.0):
+        rpos += [[x * 0.14, 0.31, 0], [x * 0.15, 0.18, 0], [x * 0.15, 0.047, 0]]
+    rpos += [[0, 0.63, 0]]
+    rpos = np.array(rpos, float)
+    rtips = rpos.copy()
+    rtips[[3, 6], 1], rtips[[3, 6], 2] = 0.0, 0.075
+    rtips[7, 1] = 1.0
+    rig = MapTree(tuple(rn), rp, rpos, np.full(8, 1 / 8), rtips)
+    rig = replace(rig, grounded=np.isin(np.arange(8), [3, 6]))
+    low, low_parents, comps = one_limb_per_joint(rig)
+    got = dict(zip(rn, map_skeletons(rig, low, low_parents, comps, clip).source_names, strict=True))
+    for s in ("L", "R"):
+        assert got[f"leg{s}"] in (f"hip{s}", f"upleg{s}"), got
+        assert got[f"shin{s}"] == f"knee{s}", got
+        assert got[f"foot{s}"] == f"foot{s}", got

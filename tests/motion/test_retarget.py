@@ -10,7 +10,7 @@ from usdrig.io import load_motion, load_scene
 from usdrig.motion.animate import animate, low_resolution_tree
 from usdrig.motion.frame import joint_side, reference_positions
 from usdrig.motion.kinematics import world_positions
-from usdrig.motion.retarget import _limb_joints, _span_start
+from usdrig.motion.retarget import _limb_head, _limb_joints, _span_start
 from usdrig.rig.build import rig_model
 from usdrig.rig.components import split
 
@@ -50,12 +50,15 @@ def bone_vectors_agree(an, motion, details) -> tuple[float, int]:
         if a != src[p]:
             continue  # the child's clip joint does not descend from the parent's
         # A joint standing for a chain of clip limb joints points along the
-        # whole chain, from its first limb joint (retarget._span_start).
+        # whole chain, from its first limb joint (retarget._span_start), unless
+        # it is on its limb's first or second joint (retarget._limb_head).
         gp = int(rig.joint_parents[p])
         limb = _limb_joints(
             sk, reference_positions(motion, an.motion_frame), an.motion_frame.height
         )
-        start = _span_start(int(src[p]), int(src[gp]) if gp >= 0 else -1, sk.parents, limb)
+        start = int(src[p])
+        if limb[start] and not _limb_head(start, sk.parents, limb):
+            start = _span_start(start, int(src[gp]) if gp >= 0 else -1, sk.parents, limb)
         ours = w_pos[:, c] - w_pos[:, p]
         theirs = pos[:, src[c]] - pos[:, start]
         cos = np.einsum("fi,fi->f", ours, theirs) / (
@@ -191,3 +194,46 @@ def test_matrix_to_quaternion_matches_scipy() -> None:
         np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
         dot = np.abs(np.einsum("ni,ni->n", q, r.as_quat()))
         np.testing.assert_allclose(dot, 1.0, atol=1e-9)
+
+
+def test_a_toys_one_part_arms_point_along_the_clips_whole_arm(shared_data) -> None:
+    """The Quaternius platformer character's arms are one part each, T-posed, on a
+    body whose head is half its height. Each is the clip's whole arm: anchored at the
+    clip arm's first joints, it turns like the arm (not the clavicle above it) and
+    points from the arm joint to the arm's end sites. Without joint limits (which the
+    geometry sets), its direction follows the clip's within a few degrees; before,
+    it pointed from the clavicle to the elbow, 42 degrees off in the CMU walk."""
+    model = shared_data / "meshes" / "quaternius-platformer" / "Character.glb"
+    clip = load_motion(shared_data / "motion" / "clips" / "cmu_12_01_walk.bvh")
+    details = rig_model(split(load_scene(model), "islands"))
+    an = animate(details, clip, joint_limits="none")
+    rig, rf, sk = an.rig, an.rig_frame, clip.skeleton
+    names = dict(zip(rig.joint_names, an.mapping.source_names, strict=True))
+    pos = world_positions(clip, end_sites=True) @ an.motion_frame.rotation.T
+    ends_of = sk.end_site_parents
+    checked = 0
+    for t, name in enumerate(rig.joint_names):
+        s = names[name]
+        if not s or joint_side(s) is None or (rig.joint_parents == t).any():
+            continue  # arms and legs that end the rig's chain
+        j = sk.names.index(s)
+        below = [e for e in range(len(ends_of)) if ends_of[e] == j or _descends(sk, ends_of[e], j)]
+        theirs = pos[:, sk.n_joints + np.array(below)].mean(axis=1) - pos[:, j]
+        r = an.retargeted.world_rotations[:, t]
+        ours = np.einsum("fij,j->fi", r, rf.centroids[t] - rf.pivots[t])
+        cos = np.einsum("fi,fi->f", ours, theirs) / (
+            np.linalg.norm(ours, axis=1) * np.linalg.norm(theirs, axis=1)
+        )
+        angle = np.degrees(np.arccos(np.clip(cos, -1, 1)))
+        if "Arm" in s:
+            assert np.median(angle) < 10.0, (name, s, np.median(angle))
+            checked += 1
+    assert checked == 2
+
+
+def _descends(sk, j: int, a: int) -> bool:
+    while j >= 0:
+        if j == a:
+            return True
+        j = int(sk.parents[j])
+    return False

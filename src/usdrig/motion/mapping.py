@@ -248,10 +248,21 @@ def map_skeletons(
     m_along = [along(motion, b) for b in m_br]
     best: list[tuple[float, int, list[tuple[int, int]]]] = []
     ranked: list[list[tuple[float, int]]] = []
+    # Ours: a limb that ends on one side of the mirror plane is the clip's limb
+    # on that side, and one on the plane (a head, a tail, a cockpit) is one on
+    # the plane, whenever the clip has such a limb: the side is structure, the
+    # same in every pose, where positions depend on the pose (George in a T-pose
+    # against the first frame of a dance, its arms down: by cost its left arm
+    # took the clip's head, sides penalty and all). Other limbs stay among the
+    # ranked alternatives, for a person to choose.
+    clip_sides = {float(m_side[int(mb[-1])]) for mb in m_br}
+    r_limb = _limb_roots(rig)
     for i, rb in enumerate(r_br):
         choice = (np.inf, -1, [])
         costs: list[tuple[float, int]] = []
         want = forced.get(rig.names[int(rb[-1])])
+        side = _branch_side(rb, r_side, r_limb)
+        strict = rig.tips is not None and motion.tips is not None and side in clip_sides
         for j, mb in enumerate(m_br):
             c = base[np.ix_(rb, mb)] + a2 * np.abs(r_along[i][:, None] - m_along[j][None, :])
             if len(rb) <= len(mb):
@@ -279,7 +290,7 @@ def map_skeletons(
             if want is not None:
                 if m_index.get(want) == int(mb[-1]):
                     choice = (q, j, pairs)
-            elif q < choice[0] - 1e-12:
+            elif q < choice[0] - 1e-12 and (not strict or m_side[int(mb[-1])] == side):
                 choice = (q, j, pairs)
         best.append(choice)
         ranked.append(sorted(costs))
@@ -323,7 +334,6 @@ def map_skeletons(
     # Ours: a limb attached above the middle of the trunk's top joint (a toy's
     # ears, antennae or horns on its head) has no counterpart among a clip's
     # limbs, which leave the trunk below its head; it follows its parent.
-    r_limb = _limb_roots(rig)
     top = _trunk_top(rig)
     if top >= 0:
         centre_y = _centroids(rig)[top, 1]
@@ -366,16 +376,22 @@ def map_skeletons(
                 kept[i] = False
             claimed.add(limb)
 
-    # Ours: a leg leaves the trunk at its first joint, in the rig as in the
-    # clip, so a rig leg's first joint takes one of the clip leg's first two
-    # joints (the hip joint, or the thigh below it), whichever costs less, where
-    # the positions put it deeper (a toy's short leg, its pivot where a human
-    # knee is). Arms are left to the positions: anchored at the shoulder, a
-    # toy's T-posed arm is held out by the joint limits (docs/mapping.md).
+    # Ours: a limb leaves the trunk at its first joint, in the rig as in the
+    # clip, so a rig limb's first joint takes one of the clip limb's first two
+    # joints (a hip joint or the thigh below it, a clavicle or the arm below
+    # it), whichever costs less, where the positions put it deeper (a toy's
+    # short leg, its pivot where a human knee is; a toy's one-part arm, which
+    # had been driven by the clip's fingers) or on the trunk (the KayKit
+    # Knight's arms had taken the clip's lower back); the joints below it are
+    # matched again below that joint (_anchor_limb).
     if grounds_known:
         for i in np.flatnonzero(kept).tolist():
-            if motion.grounded[int(m_br[best[i][1]][-1])]:
-                best[i] = _anchor_limb(best[i], r_br[i], m_br, r_limb, m_limb, base)
+            if best[i][1] >= 0:
+                mb = m_br[best[i][1]]
+                trellis = base[np.ix_(r_br[i], mb)] + a2 * np.abs(
+                    r_along[i][:, None] - m_along[best[i][1]][None, :]
+                )
+                best[i] = _anchor_limb(best[i], r_br[i], mb, r_limb, m_limb, trellis)
 
     # A person's choice stands: forced branches are kept, and assigned first.
     is_forced = [rig.names[int(rb[-1])] in forced and best[i][1] >= 0 for i, rb in enumerate(r_br)]
@@ -408,33 +424,56 @@ def map_skeletons(
 def _anchor_limb(
     choice: tuple[float, int, list[tuple[int, int]]],
     rb: np.ndarray,
-    m_br: list[np.ndarray],
+    mb: np.ndarray,
     r_limb: np.ndarray,
     m_limb: np.ndarray,
-    base: np.ndarray,
+    trellis: np.ndarray,
 ) -> tuple[float, int, list[tuple[int, int]]]:
-    """*choice* with the rig limb's first joint on one of the clip limb's first two joints."""
+    """*choice* with the rig limb's first joint on one of the clip limb's first two joints.
+
+    *rb* and *mb* are the rig and clip branches of the choice, *trellis* their
+    node costs (len(rb), len(mb)). Where the trellis put the first joint
+    deeper, on the trunk or nowhere, it moves to the head (of the two, the one
+    whose limb costs less) and the joints below it are matched again by the
+    same trellis, among the clip joints below the head: moving the first joint alone left
+    a short leg's shin on the clip's foot and its foot on the toes
+    (RobotExpressive: its knee at 18 % of its height, the CMU walker's at 34 %),
+    and the shin pointed like a foot. Q stays the branch's cost.
+    """
     q, j, pairs = choice
     if j < 0:
         return choice
     first = int(r_limb[int(rb[-1])])
-    mb = m_br[j]
     root = int(m_limb[int(mb[-1])])
-    if first < 0 or root < 0:
-        return choice
     on_branch = mb.tolist()
-    if root not in on_branch:
+    on_rig = rb.tolist()
+    if first < 0 or root < 0 or root not in on_branch or first not in on_rig:
         return choice
     k = on_branch.index(root)
     heads = on_branch[k : k + 2]
-    out = []
-    for r, mm in pairs:
-        if r == first and mm not in heads and on_branch.index(mm) > k:
-            mm = min(heads, key=lambda h: (base[r, h], h))
-        out.append((r, mm))
-    # Moving the first joint up the clip branch keeps the pairs in order: the
-    # rig joints after it were already deeper. Q stays the trellis's cost.
-    return q, j, out
+    now = dict(pairs).get(first)
+    if now in heads:
+        return choice
+    f = on_rig.index(first)
+    best: tuple[float, list[tuple[int, int]]] | None = None
+    for h in heads:
+        t = on_branch.index(h)
+        below = trellis[f + 1 :, t + 1 :]
+        cost = float(trellis[f, t])
+        limb_pairs = [(first, h)]
+        if below.shape[0] and below.shape[1]:
+            if below.shape[0] <= below.shape[1]:
+                more, sub = match_branch(below)
+                limb_pairs += [(on_rig[f + 1 + a], on_branch[t + 1 + b]) for a, b in sub]
+            else:
+                more, sub = match_branch(below.T)
+                limb_pairs += [(on_rig[f + 1 + b], on_branch[t + 1 + a]) for a, b in sub]
+            cost += more
+        if best is None or cost < best[0] - 1e-12:
+            best = (cost, limb_pairs)
+    limb = set(on_rig[f:])
+    above = [(r, mm) for r, mm in pairs if r not in limb]
+    return q, j, above + best[1]
 
 
 def _alternatives(
@@ -479,6 +518,18 @@ def _limb_roots(tree: MapTree) -> np.ndarray:
             continue
         out[j] = out[p] if p >= 0 and out[p] >= 0 and side[p] == side[j] else j
     return out
+
+
+def _branch_side(rb: np.ndarray, side: np.ndarray, limb_root: np.ndarray) -> float:
+    """The side of a rig branch: its tip's, or if that is on the plane, its limb's first joint's.
+
+    A sword held across the body ends near the mirror plane, but the arm that
+    holds it leaves the trunk on one side (KayKit's Knight).
+    """
+    leaf = int(rb[-1])
+    if side[leaf] != 0 or limb_root[leaf] < 0:
+        return float(side[leaf])
+    return float(side[int(limb_root[leaf])])
 
 
 def _sides(tree: MapTree) -> np.ndarray:

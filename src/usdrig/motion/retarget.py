@@ -223,7 +223,7 @@ def retarget(
             # one-part arm for the clip's shoulder to fingers) turns with the
             # chain's first joint and points along the whole chain.
             start = s
-            if limb[s]:
+            if limb[s] and not _limb_head(s, sk.parents, limb):
                 start = _span_start(s, int(src[p]) if p >= 0 else -1, sk.parents, limb)
             delta = mul33(rot[start], ref_rot[start].T)
             v, u_ref, u_now = _bone_vectors(
@@ -388,6 +388,17 @@ def _descendant_matrix(parents: np.ndarray) -> np.ndarray:
     return out
 
 
+def _limb_head(s: int, parents: np.ndarray, limb: np.ndarray) -> bool:
+    """Whether clip joint *s* is its limb's first joint or the one below it.
+
+    The mapping puts a rig limb's first joint there (a clavicle, or the arm
+    below it); the rig joint's pivot is then where *s* is, and the clip joints
+    above *s* (a clavicle the rig has no part for) move with the rig's parent.
+    """
+    p = int(parents[s])
+    return p < 0 or not limb[p] or int(parents[p]) < 0 or not limb[int(parents[p])]
+
+
 def _span_start(s: int, s_parent: int, parents: np.ndarray, limb: np.ndarray) -> int:
     """The topmost limb joint on the clip's path from *s_parent* (exclusive) down to *s*."""
     start, j = s, s
@@ -426,10 +437,14 @@ def _bone_vectors(
         keep = (np.linalg.norm(v, axis=1) > 1e-9) & (np.linalg.norm(u_ref, axis=1) > 1e-9)
         if keep.any():
             return v[keep], u_ref[keep], u_now[:, keep]
-    # A leaf (or nothing mapped below): its geometry's direction against the clip bone.
+    # A leaf (or nothing mapped below): its geometry's direction against the
+    # clip's chain below the tip joint, to the mean of the chain's end sites: the
+    # rig's last part stands for all of it (a toy's one-part arm for the arm,
+    # forearm and hand). With no end sites, to the tip joint's children.
     v = centroids[t] - piv[t]
-    child = np.flatnonzero(sk.parents == tip)
-    end = np.flatnonzero(sk.end_site_parents == tip)
+    ep = sk.end_site_parents
+    end = np.flatnonzero((ep == tip) | is_desc[tip, ep]) if ep.size else np.zeros(0, np.int64)
+    child = np.flatnonzero(sk.parents == tip) if end.size == 0 else np.zeros(0, np.int64)
     if np.linalg.norm(v) < 1e-9 or (child.size == 0 and end.size == 0):
         return None, None, None
     u_ref = np.concatenate([ref_pos[child], ref_ends[end]]).mean(axis=0) - ref_pos[s]

@@ -262,18 +262,29 @@ def motion_map_tree(
     ground = float(lo[1])
     if sk.end_site_parents.size:
         ground = min(ground, float(ends[np.isin(sk.end_site_parents, joints), 1].min()))
-    origin = np.array([(lo[0] + hi[0]) / 2, ground, (lo[2] + hi[2]) / 2])
+    # Horizontally the skeleton is placed with its hips (the first joint) at the
+    # origin, where a symmetric model's mirror plane is: the middle of a pose
+    # that reaches out to one side (a dance's frame, a fighting stance) is not.
+    origin = np.array([pos[0, 0], ground, pos[0, 2]])
     height = frame.height if frame.height > 0 else (float(hi[1] - lo[1]) or 1.0)
     tips = pos.copy()
     for j, jj in enumerate(joints.tolist()):
         mine = np.flatnonzero(sk.end_site_parents == jj)
         if mine.size:
             tips[j] = ends[mine].mean(axis=0)
-    # Sides from the joint names where they say (a walking pose's feet may pass
-    # under the body), else from this pose's tips.
+    # Sides from the joint names. A skeleton that names the sides of its joints
+    # names every joint on a side (CMU's LHipJoint, Bandai's Shoulder_L), so
+    # there the unnamed ones are on the mirror plane: poses do not tell (the
+    # Bandai kick's frame 178 leans, its head 8 % of the height right of the
+    # hips; the first frame of the Jesse dance tilts its head left of them, and
+    # its rest pose from the OFFSETs lies its spine along +X). A skeleton that
+    # names no sides takes them from this pose's tips.
     named = np.array([{"L": 1.0, "R": -1.0}.get(joint_side(sk.names[j]), np.nan) for j in joints])
-    tip_x = (tips[:, 0] - origin[0]) / height
-    by_pose = np.where(np.abs(tip_x) > tolerances.MAPPING_SIDE_MARGIN, np.sign(tip_x), 0.0)
+    if np.isfinite(named).any():
+        by_pose = np.zeros(len(joints))
+    else:
+        tip_x = (tips[:, 0] - origin[0]) / height
+        by_pose = np.where(np.abs(tip_x) > tolerances.MAPPING_SIDE_MARGIN, np.sign(tip_x), 0.0)
     return MapTree(
         names=tuple(sk.names[j] for j in joints.tolist()),
         parents=parents,
