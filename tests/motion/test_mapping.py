@@ -401,10 +401,9 @@ def test_a_limb_on_a_side_maps_to_the_clips_limb_on_that_side() -> None:
         assert any(a == "head" for a, _q in branch.alternatives)
 
 
-def test_a_short_legs_joints_below_its_hip_match_the_clips_by_the_trellis() -> None:
-    """RobotExpressive against the CMU walker: its knee at 18 % of its height, the
-    clip's at 34 %. The leg's first joint goes to the clip leg's head and the joints
-    below are matched again below it: shin to knee, foot to foot (not foot to toes)."""
+def short_legged(root_x: float = 0.0) -> tuple[MapTree, MapTree]:
+    """RobotExpressive's legs (rig) against the CMU walker's (clip): the rig's knee at
+    18 % of its height, the clip's at 34 %. *root_x* moves the rig's root part sideways."""
     cn = ["hips", "hipL", "uplegL", "kneeL", "footL", "toeL", "hipR", "uplegR", "kneeR"]
     cn += ["footR", "toeR", "spine", "head"]
     cp = np.array([-1, 0, 1, 2, 3, 4, 0, 6, 7, 8, 9, 0, 11])
@@ -422,7 +421,7 @@ def test_a_short_legs_joints_below_its_hip_match_the_clips_by_the_trellis() -> N
     clip = replace(clip, grounded=np.isin(np.arange(13), [5, 10]))
     rn = ["root", "legL", "shinL", "footL", "legR", "shinR", "footR", "head"]
     rp = np.array([-1, 0, 1, 2, 0, 4, 5, 0])
-    rpos = [[0, 0.44, 0]]
+    rpos = [[root_x, 0.44, 0]]
     for x in (1.0, -1.0):
         rpos += [[x * 0.14, 0.31, 0], [x * 0.15, 0.18, 0], [x * 0.15, 0.047, 0]]
     rpos += [[0, 0.63, 0]]
@@ -431,10 +430,29 @@ def test_a_short_legs_joints_below_its_hip_match_the_clips_by_the_trellis() -> N
     rtips[[3, 6], 1], rtips[[3, 6], 2] = 0.0, 0.075
     rtips[7, 1] = 1.0
     rig = MapTree(tuple(rn), rp, rpos, np.full(8, 1 / 8), rtips)
-    rig = replace(rig, grounded=np.isin(np.arange(8), [3, 6]))
+    return replace(rig, grounded=np.isin(np.arange(8), [3, 6])), clip
+
+
+def test_a_short_legs_joints_below_its_hip_match_the_clips_by_the_trellis() -> None:
+    """The leg's first joint goes to the clip leg's head and the joints below are
+    matched again below it: shin to knee, foot to foot (not foot to toes)."""
+    rig, clip = short_legged()
     low, low_parents, comps = one_limb_per_joint(rig)
-    got = dict(zip(rn, map_skeletons(rig, low, low_parents, comps, clip).source_names, strict=True))
+    got = dict(
+        zip(rig.names, map_skeletons(rig, low, low_parents, comps, clip).source_names, strict=True)
+    )
     for s in ("L", "R"):
         assert got[f"leg{s}"] in (f"hip{s}", f"upleg{s}"), got
         assert got[f"shin{s}"] == f"knee{s}", got
         assert got[f"foot{s}"] == f"foot{s}", got
+
+
+def test_a_root_part_off_the_mirror_plane_stays_the_hips() -> None:
+    """BrainStem's root part is its right thigh: the root is no limb's first joint
+    to anchor (driven by the clip's thigh, the whole body swung with the leg)."""
+    rig, clip = short_legged(root_x=-0.05)
+    low, low_parents, comps = one_limb_per_joint(rig)
+    m = map_skeletons(rig, low, low_parents, comps, clip)
+    assert dict(zip(rig.names, m.source_names, strict=True))["root"] == "hips"
+    for b in m.branches:  # on every branch, the right leg's too
+        assert clip.names[dict(b.pairs)[0]] == "hips", (b.rig_leaf, b.pairs)

@@ -447,8 +447,8 @@ def _anchor_limb(
     root = int(m_limb[int(mb[-1])])
     on_branch = mb.tolist()
     on_rig = rb.tolist()
-    if first < 0 or root < 0 or root not in on_branch or first not in on_rig:
-        return choice
+    if first < 0 or root < 0 or root not in on_branch or first not in on_rig[1:]:
+        return choice  # (a rig root off the mirror plane, BrainStem's thigh, stays the hips)
     k = on_branch.index(root)
     heads = on_branch[k : k + 2]
     now = dict(pairs).get(first)
