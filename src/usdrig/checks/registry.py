@@ -44,6 +44,7 @@ from usdrig.checks.binding import (
     SkinSkeleton,
     SkinUnderSkelRoot,
 )
+from usdrig.checks.geometry import GeomFiniteValues
 from usdrig.checks.skeleton import SkelJointTopology, SkelTransforms
 from usdrig.checks.skinning import (
     SkinJointIndices,
@@ -77,6 +78,7 @@ RULES: tuple[Rule, ...] = (
     AnimSampleLengths(),
     AnimUnitQuaternions(),
     AnimFiniteValues(),
+    GeomFiniteValues(),
 )
 
 
