@@ -67,7 +67,8 @@ from pxr import Usd
 
 from usdrig import hooks as _hooks
 from usdrig.checks.validate import Finding, validate_file, validate_stage
-from usdrig.errors import InputError, OutputError, UsdrigError
+from usdrig.core.paths import refuse_output_over_inputs
+from usdrig.errors import InputError, OutputError, OutputPathError, UsdrigError
 from usdrig.io import load_motion, load_scene
 from usdrig.io.usd import USD_EXTENSIONS, read_usd
 from usdrig.motion.animate import Animated, animate
@@ -220,6 +221,11 @@ def rig(
         )
     target = check_output_path(output) if output is not None else None
     map_target = _check_mapping_output(mapping_output) if mapping_output is not None else None
+    inputs = [_model_file(model), motion, mapping]
+    if target is not None:
+        refuse_output_over_inputs(target, inputs, outputs=[map_target])
+    if map_target is not None:
+        refuse_output_over_inputs(map_target, inputs)
     timings: dict[str, float] = {}
     clip = None
     if motion is not None:  # first: a bad clip fails before the model's work
@@ -349,12 +355,19 @@ def rig(
     )
 
 
+def _model_file(model: str | os.PathLike[str] | Usd.Stage) -> str | os.PathLike[str] | None:
+    """The model's file: the path given, or an open stage's root layer file (None in memory)."""
+    if isinstance(model, Usd.Stage):
+        return model.GetRootLayer().realPath or None
+    return model
+
+
 def _check_mapping_output(path: str | os.PathLike[str]) -> Path:
     p = Path(path)
     if p.suffix.lower() != ".json":
-        raise OutputError("a mapping file is JSON: give it a .json name", file=p)
-    if not p.parent.is_dir():
-        raise OutputError("folder does not exist", file=p, hint="create it first")
+        raise OutputPathError("a mapping file is JSON: give it a .json name", file=p)
+    if not (p.parent if str(p.parent) else Path(".")).is_dir():
+        raise OutputPathError("folder does not exist", file=p, hint="create it first")
     return p
 
 

@@ -330,9 +330,11 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     from usdrig.rig.report import format_report, inspect_model
 
     if args.preview is not None:
+        from usdrig.core.paths import refuse_output_over_inputs
         from usdrig.preview.image import check_image_path
 
         check_image_path(args.preview)
+        refuse_output_over_inputs(args.preview, [args.model])
     rep = inspect_model(args.model, args.components, graph=args.graph)
     if args.preview is not None:
         from usdrig.api import preview_model
@@ -435,6 +437,7 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     from usdrig.api import rig
+    from usdrig.core.paths import refuse_output_over_inputs
     from usdrig.demo import write_demo_inputs
     from usdrig.usd.motion_stage import write_motion
     from usdrig.usd.stage import check_output_path
@@ -444,22 +447,28 @@ def cmd_demo(args: argparse.Namespace) -> int:
         os.path.dirname(args.out) or "." if args.out is not None else "usdrig-demo"
     )
     out = args.out or os.path.join(folder, "robot_walk.usda")
+    walk_usda = os.path.join(folder, "walk.usda")
+    rest_usda = os.path.join(folder, "robot_rig.usda")
+    map_json = os.path.join(folder, "robot_walk.map.json")
+    # OUT may not be (a link to) one of the files the demo writes beside it.
+    refuse_output_over_inputs(
+        out,
+        [os.path.join(folder, "robot.glb"), os.path.join(folder, "walk.bvh")],
+        outputs=[walk_usda, rest_usda, map_json],
+    )
     os.makedirs(folder, exist_ok=True)
     check_output_path(out)  # a bad extension fails before any work
     robot, walk = write_demo_inputs(folder)
     con.progress(f"wrote {robot} and {walk}")
-    walk_usda = os.path.join(folder, "walk.usda")
     res = write_motion(walk, walk_usda, progress=con.progress)
     for w in res.warnings:
         con.warn(w)
-    rest = rig(robot, output=os.path.join(folder, "robot_rig.usda"))
+    rest = rig(robot, output=rest_usda)
     for w in rest.warnings:
         con.warn(w)
     con.progress(f"wrote {walk_usda} (the walk alone) and {rest.output} (the rig at rest)")
     # The main job with its own defaults, as `usdrig ROBOT WALK OUT --mapping-out M` runs it.
-    job = main_job_parser().parse_args(
-        [str(robot), str(walk), out, "--mapping-out", os.path.join(folder, "robot_walk.map.json")]
-    )
+    job = main_job_parser().parse_args([str(robot), str(walk), out, "--mapping-out", map_json])
     code = run_main_job(job, con)
     print(out)
     return code
@@ -530,9 +539,15 @@ def run_main_job(args: argparse.Namespace, con: Console) -> int:
     from usdrig.api import Options, rig
 
     if args.preview is not None:  # a bad image name is refused before any work
+        from usdrig.core.paths import refuse_output_over_inputs
         from usdrig.preview.image import check_image_path
 
         check_image_path(args.preview)
+        refuse_output_over_inputs(
+            args.preview,
+            [args.model, args.motion, args.mapping],
+            outputs=[args.out, args.mapping_out],
+        )
     res = rig(
         args.model,
         args.motion,

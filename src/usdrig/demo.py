@@ -28,7 +28,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from usdrig.errors import OutputError
+from usdrig.errors import OutputPathError
 
 # Where neighbouring parts meet, each reaches this far into the other (metres).
 # 5 mm is 1-2 % of a limb part: enough for any contact epsilon to see the
@@ -601,7 +601,7 @@ def _write_atomic(path: Path, data: bytes) -> None:
     except OSError as err:
         if tmp is not None:
             tmp.unlink(missing_ok=True)
-        raise OutputError(
+        raise OutputPathError(
             f"cannot write the demo input: {err.strerror or err}",
             file=path,
             hint="check that the folder is writable and the disk is not full",
@@ -632,7 +632,7 @@ def write_demo_inputs(
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
-        raise OutputError(
+        raise OutputPathError(
             f"cannot create the folder: {err.strerror or err}",
             file=out,
             hint="give a folder you can write to",

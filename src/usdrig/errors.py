@@ -72,3 +72,16 @@ class OutputError(UsdrigError):
     """An output file cannot be written."""
 
     exit_code = 1
+
+
+class OutputPathError(OutputError, InputError):
+    """The output cannot be written where it was asked for, for a reason the user can fix.
+
+    A wrong extension, a folder that does not exist or cannot be written, a
+    name that is one of the inputs, a full disk: bad input (exit 2), and
+    still an :class:`OutputError` for callers that catch that. A stage that
+    fails validation is an :class:`OutputError` of its own (exit 1): usdrig's
+    fault, not the user's.
+    """
+
+    exit_code = 2

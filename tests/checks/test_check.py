@@ -122,6 +122,12 @@ BAD_FIXTURES = {
     ),
     "anim_quaternion_not_unit": ("AnimUnitQuaternions", "NotUnit", "error", "length 0.5"),
     "anim_non_finite": ("AnimFiniteValues", "NonFinite", "error", "translations holds NaN"),
+    "geom_non_finite": (
+        "GeomFiniteValues",
+        "NonFinite",
+        "error",
+        "points holds NaN or infinite values at 1 time(s) (first: 1 number at the default time)",
+    ),
 }
 
 # ../shared/data/usd-validation/bad: file -> the usdrig rules that must fail, exactly.
@@ -498,7 +504,7 @@ def test_fix_in_place_rewrites_the_input_only_when_asked(tmp_path: Path) -> None
 
 def test_fix_refuses_to_overwrite_the_input_without_in_place(tmp_path: Path) -> None:
     src = copy_fixture("skin_weights_sum", tmp_path)
-    with pytest.raises(OutputError, match="the output is the input file; use --in-place"):
+    with pytest.raises(OutputError, match="the output is an input file.*use --in-place"):
         fix_file(src, src)
 
 
@@ -644,3 +650,61 @@ def test_finding_sort_and_counts_are_stable() -> None:
 def test_check_file_without_fix_has_no_fix_result() -> None:
     res = check_file(FIXTURES / "good.usda")
     assert res.fix is None and res.findings == () and not res.failed(strict=True)
+
+
+@pytest.mark.parametrize(
+    ("attr", "value", "time"),
+    [
+        ("points", "[(0, 0, 0), (1, 0, inf), (0, 1, 0)]", None),
+        ("normals", "[(0, 0, nan), (0, 0, 1), (0, 0, 1)]", None),
+        ("extent", "[(0, 0, 0), (1, -inf, 0)]", None),
+        ("xformOp:translate", "(nan, 0, 0)", None),
+        ("xformOp:transform", "( (1, 0, 0, 0), (0, 1, 0, 0), (0, 0, 1, 0), (0, nan, 0, 1) )", None),
+        ("xformOp:orient", "(1, 0, nan, 0)", None),
+        (
+            "primvars:skel:geomBindTransform",
+            "( (nan, 0, 0, 0), (0, 1, 0, 0), (0, 0, 1, 0), (0, 0, 0, 1) )",
+            None,
+        ),
+        ("points", "[(0, 0, 0), (1, nan, 0), (0, 1, 0)]", 3.0),
+    ],
+)
+def test_non_finite_geometry_is_an_error(attr: str, value: str, time: float | None) -> None:
+    """A NaN or an infinity in any geometric attribute, at the default time or a sample."""
+    types = {
+        "points": "point3f[]",
+        "normals": "normal3f[]",
+        "extent": "float3[]",
+        "xformOp:translate": "double3",
+        "xformOp:transform": "matrix4d",
+        "xformOp:orient": "quatf",
+        "primvars:skel:geomBindTransform": "matrix4d",
+    }
+    order = f'uniform token[] xformOpOrder = ["{attr}"]' if attr.startswith("xformOp") else ""
+    good = "[(0, 0, 0), (1, 0, 0), (0, 1, 0)]"
+    if time is None:
+        authored = f"{types[attr]} {attr} = {value}"
+        if attr != "points":
+            authored += f"\n        point3f[] points = {good}"
+        meta = ""
+    else:
+        authored = f"{types[attr]} {attr}.timeSamples = {{ 1: {good}, {time:g}: {value} }}"
+        meta = "startTimeCode = 1\n    endTimeCode = 3\n    timeCodesPerSecond = 24\n"
+    text = (
+        '#usda 1.0\n(\n    defaultPrim = "M"\n    metersPerUnit = 1\n    upAxis = "Y"\n'
+        f"    {meta})\n"
+        f'def Mesh "M"\n{{\n        int[] faceVertexCounts = [3]\n'
+        f"        int[] faceVertexIndices = [0, 1, 2]\n        {authored}\n        {order}\n}}\n"
+    )
+    layer = Sdf.Layer.CreateAnonymous(".usda")
+    assert layer.ImportFromString(text), text
+    stage = Usd.Stage.Open(layer)
+    issues = [i for i in checks.check_stage(stage) if i.name == "NonFinite"]
+    assert len(issues) == 1, issues
+    (issue,) = issues
+    assert issue.path == "/M" and issue.severity == "error"
+    assert issue.message.startswith(f"{attr} holds NaN or infinite values at 1 time(s)")
+    assert ("the default time" if time is None else f"time {time:g}") in issue.message
+    # ... and through the registry, as 'usdrig check' runs it.
+    rules = {f.rule for f in validate_stage(stage) if f.severity == "error"}
+    assert f"{PREFIX}GeomFiniteValues.NonFinite" in rules

@@ -28,7 +28,6 @@ edit lingers in memory either.
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -37,8 +36,9 @@ from pxr import Sdf, Usd, UsdGeom, UsdSkel, UsdUtils, Vt
 
 from usdrig.checks.base import _WEIGHTS, _authored, not_normalised, skel_properties, weight_groups
 from usdrig.checks.validate import open_stage
-from usdrig.errors import OutputError
-from usdrig.usd.stage import check_output_path
+from usdrig.core.paths import refuse_output_over_inputs
+from usdrig.errors import OutputError, OutputPathError
+from usdrig.usd.stage import check_output_path, temp_beside, write_failed
 
 __all__ = ["Change", "FixResult", "default_output", "fix_file", "fix_stage"]
 
@@ -225,8 +225,7 @@ def _rebase_asset_paths(layer: Sdf.Layer, src_dir: Path, dst_dir: Path) -> None:
 
 def _export_atomic(layer: Sdf.Layer, target: Path) -> None:
     """Export *layer* to *target* through a temporary file in the same folder."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=target.suffix, dir=target.parent)
-    os.close(fd)
+    tmp = temp_beside(target)
     try:
         args = {}
         if target.suffix.lower() == ".usd":
@@ -234,7 +233,7 @@ def _export_atomic(layer: Sdf.Layer, target: Path) -> None:
             fmt = Sdf.UsdFileFormat.GetUnderlyingFormatForLayer(layer) or "usdc"
             args = {"format": fmt}
         if not layer.Export(tmp, args=args):
-            raise OutputError("USD could not write the file", file=target)
+            raise write_failed(target, "USD could not write the file")
         mode = target.stat().st_mode & 0o777 if target.exists() else 0o644
         os.chmod(tmp, mode)
         os.replace(tmp, target)
@@ -243,7 +242,7 @@ def _export_atomic(layer: Sdf.Layer, target: Path) -> None:
         raise
     except Exception as exc:  # an Sdf error or an OS error mid-write
         _unlink(tmp)
-        raise OutputError(f"writing failed: {exc}", file=target) from exc
+        raise write_failed(target, exc) from None
 
 
 def _unlink(path: str) -> None:
@@ -270,18 +269,18 @@ def fix_file(
     """
     src = Path(path)
     if in_place and out is not None:
-        raise OutputError("give either an output file or in_place, not both", file=src)
+        raise OutputPathError("give either an output file or in_place, not both", file=src)
     target = src if in_place else Path(out) if out is not None else default_output(src)
     if target.suffix.lower() == ".usdz" or src.suffix.lower() == ".usdz":
-        raise OutputError(
+        raise OutputPathError(
             "--fix cannot rewrite a .usdz package",
             file=src,
             hint="unpack it, fix the root layer, and package it again",
         )
     check_output_path(target)
-    if not in_place and target.exists() and os.path.samefile(target, src):
-        raise OutputError(
-            "the output is the input file", file=target, hint="use --in-place to overwrite it"
+    if not in_place:  # by any name: ./x, a symlink or a hard link to it
+        refuse_output_over_inputs(
+            target, [src], hint="write to another file name, or use --in-place to overwrite it"
         )
     stage = open_stage(src)
     layer = stage.GetRootLayer()

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from usdrig.core.version import __version__
-from usdrig.errors import InputError, OutputError
+from usdrig.errors import OutputPathError
 
 __all__ = ["IMAGE_EXTENSIONS", "check_image_path", "write_image"]
 
@@ -29,13 +29,13 @@ def check_image_path(path: str | os.PathLike[str]) -> Path:
     """*path* as a Path if its extension is one usdrig writes and its folder can hold it."""
     p = Path(path)
     if p.suffix.lower() not in IMAGE_EXTENSIONS:  # a wrong name is bad input: exit 2
-        raise InputError(
+        raise OutputPathError(
             f"unknown image extension {p.suffix or '(none)'!r}",
             file=p,
             hint="write .png (8-bit) or .exr (half float)",
         )
     if p.is_dir():
-        raise OutputError("is a folder, not an image file", file=p, hint="give a file name")
+        raise OutputPathError("is a folder, not an image file", file=p, hint="give a file name")
     return p
 
 
@@ -48,7 +48,7 @@ def write_image(
     p = check_image_path(path)
     folder = p.parent if str(p.parent) else Path(".")
     if not folder.is_dir():
-        raise OutputError("the output folder does not exist", file=p, hint="create it first")
+        raise OutputPathError("the output folder does not exist", file=p, hint="create it first")
     exr = p.suffix.lower() == ".exr"
     h, w = pixels.shape[:2]
     spec = oiio.ImageSpec(w, h, pixels.shape[2], "half" if exr else "uint8")
@@ -60,17 +60,64 @@ def write_image(
         spec.attribute("compression", "zip")
     else:
         data = np.ascontiguousarray(np.round(np.clip(pixels, 0.0, 1.0) * 255.0).astype(np.uint8))
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.", suffix=p.suffix, dir=folder)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.", suffix=p.suffix, dir=folder)
+    except OSError as exc:
+        raise OutputPathError(
+            f"cannot write in the output folder ({exc.strerror or exc})",
+            file=p,
+            hint="write to a folder you may write to",
+        ) from None
     os.close(fd)
     try:
         out = oiio.ImageOutput.create(tmp)
         if out is None or not out.open(tmp, spec) or not out.write_image(data) or not out.close():
             message = oiio.geterror() if out is None else out.geterror()
-            raise OutputError(f"OpenImageIO could not write the image: {message}", file=p)
+            raise OutputPathError(
+                "OpenImageIO could not write the image: "
+                + " ".join(message.replace(tmp, str(p)).split()),
+                file=p,
+                hint="check the free disk space and quota; an existing file there is unchanged",
+            )
+        if not _whole(tmp, exr):
+            raise OutputPathError(
+                "writing failed: the image was cut short",
+                file=p,
+                hint="check the free disk space and quota; an existing file there is unchanged",
+            )
         os.chmod(tmp, 0o644)  # mkstemp made it private; an image is for everyone to open
         os.replace(tmp, p)
+    except OSError as exc:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise OutputPathError(
+            f"writing failed: {exc.strerror or exc}",
+            file=p,
+            hint="check the free disk space and quota; an existing file there is unchanged",
+        ) from None
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
     return p
+
+
+_PNG_END = b"\x00\x00\x00\x00IEND\xaeB`\x82"  # the IEND chunk: length 0, type, CRC
+
+
+def _whole(path: str, exr: bool) -> bool:
+    """Whether the image file at *path* is whole (a PNG ends with its IEND chunk).
+
+    OpenImageIO's PNG writer reports success when the disk fills up midway
+    (measured with a 2 kB file size limit: a 2048-byte PNG cut before its end,
+    ``close()`` true), so a PNG is checked to end as PNGs end before it
+    replaces anything. Its EXR writer reports the failure itself.
+    """
+    if exr:
+        return True
+    with open(path, "rb") as fh:
+        fh.seek(0, os.SEEK_END)
+        if fh.tell() < len(_PNG_END):
+            return False
+        fh.seek(-len(_PNG_END), os.SEEK_END)
+        return fh.read() == _PNG_END

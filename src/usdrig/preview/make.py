@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 from pxr import Usd
 
-from usdrig.errors import InputError, OutputError
+from usdrig.core.paths import refuse_output_over_inputs
+from usdrig.errors import InputError, OutputPathError
 from usdrig.preview.image import check_image_path, write_image
 from usdrig.preview.posing import pose_stage, stage_times
 from usdrig.preview.sheet import (
@@ -131,7 +132,9 @@ def preview_stage(
             "--sequence needs OUT to name the images", hint="e.g. walk.png --sequence frames/"
         )
     if out is not None and sequence is None and not out.parent.is_dir():
-        raise OutputError("the output folder does not exist", file=out, hint="create it first")
+        raise OutputPathError("the output folder does not exist", file=out, hint="create it first")
+    if out is not None and not isinstance(stage, Usd.Stage):
+        refuse_output_over_inputs(out, [stage])
     st, source = _open(stage)
     wanted = _parse_times(times)
     # A sheet shows DEFAULT_FRAMES frames unless told; a sequence every whole time code.

@@ -199,11 +199,13 @@ def write_motion(
 
     *progress*, if given, receives one short message per stage of the work.
     """
+    from usdrig.core.paths import refuse_output_over_inputs
     from usdrig.io import load_motion
     from usdrig.usd.stage import check_output_path
 
     say = progress or (lambda _msg: None)
     check_output_path(out_path)  # fail on a bad target before parsing a long clip
+    refuse_output_over_inputs(out_path, [bvh_path])
     motion = load_motion(bvh_path)
     say(f"read {bvh_path}: {motion.skeleton.n_joints} joints, {motion.n_frames} frames")
     result = motion_to_stage(motion, options)

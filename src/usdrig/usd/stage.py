@@ -17,7 +17,7 @@ from pathlib import Path
 from pxr import Sdf, Usd, UsdGeom
 
 from usdrig.core.version import __version__
-from usdrig.errors import OutputError
+from usdrig.errors import OutputError, OutputPathError
 
 USD_EXTENSIONS = (".usda", ".usdc", ".usd")
 
@@ -35,18 +35,53 @@ class StageSettings:
 
 
 def check_output_path(path: str | os.PathLike[str]) -> Path:
-    """Validate an output path's extension and folder before any work is done."""
+    """Validate an output path's extension and folder before any work is done.
+
+    Every failure is an :class:`~usdrig.errors.OutputPathError` (bad input, exit 2).
+    """
     p = Path(path)
     if p.suffix.lower() not in USD_EXTENSIONS:
-        raise OutputError(
-            f"unknown output extension {p.suffix!r}",
+        raise OutputPathError(
+            f"unknown output extension {p.suffix or '(none)'!r}",
             file=p,
             hint="use .usda (text), .usdc (binary) or .usd (binary)",
         )
+    if p.is_dir():
+        raise OutputPathError("is a folder, not a file name", file=p, hint="give a file name")
     parent = p.parent if str(p.parent) else Path(".")
     if not parent.is_dir():
-        raise OutputError("output folder does not exist", file=p, hint=f"create {parent} first")
+        raise OutputPathError("output folder does not exist", file=p, hint=f"create {parent} first")
     return p
+
+
+def temp_beside(target: Path) -> str:
+    """A new empty temporary file in *target*'s folder (for an atomic rename over *target*).
+
+    A folder that cannot be written is an :class:`~usdrig.errors.OutputPathError`
+    (exit 2): nothing was written and an existing *target* is untouched.
+    """
+    folder = target.parent if str(target.parent) else Path(".")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=target.suffix, dir=folder)
+    except OSError as exc:
+        raise OutputPathError(
+            f"cannot write in the output folder ({exc.strerror or exc})",
+            file=target,
+            hint="write to a folder you may write to",
+        ) from None
+    os.close(fd)
+    return tmp
+
+
+def write_failed(target: Path, exc: BaseException | str) -> OutputPathError:
+    """The one-line error of a write that failed midway (full disk, quota, I/O error)."""
+    what = exc if isinstance(exc, str) else (getattr(exc, "strerror", None) or str(exc))
+    what = " ".join(str(what).split())
+    return OutputPathError(
+        f"writing failed: {what}",
+        file=target,
+        hint="check the free disk space and quota; an existing file there is unchanged",
+    )
 
 
 def create_stage(settings: StageSettings, default_prim: str) -> Usd.Stage:
@@ -78,10 +113,7 @@ def save_stage(stage: Usd.Stage, path: str | os.PathLike[str]) -> Path:
     same file format, and sits in the target folder so the rename is atomic.
     """
     target = check_output_path(path)
-    fd, tmp = tempfile.mkstemp(
-        prefix=f".{target.stem}.", suffix=target.suffix, dir=target.parent or "."
-    )
-    os.close(fd)
+    tmp = temp_beside(target)
     try:
         # Only the generic .usd format takes a "format" argument (text or crate).
         args = {"format": "usdc"} if target.suffix.lower() == ".usd" else {}
@@ -90,7 +122,7 @@ def save_stage(stage: Usd.Stage, path: str | os.PathLike[str]) -> Path:
             layer = canonical_layer(layer)
         ok = layer.Export(tmp, args=args)
         if not ok:
-            raise OutputError("USD could not write the file", file=target)
+            raise write_failed(target, "USD could not write the file")
         os.chmod(tmp, 0o644)
         os.replace(tmp, target)
     except OutputError:
@@ -98,7 +130,7 @@ def save_stage(stage: Usd.Stage, path: str | os.PathLike[str]) -> Path:
         raise
     except Exception as exc:  # an Sdf/Tf error or an OS error mid-write
         _remove_quietly(tmp)
-        raise OutputError(f"writing failed: {exc}", file=target) from exc
+        raise write_failed(target, exc) from None
     return target
 
 
@@ -120,15 +152,15 @@ def canonical_layer(layer: Sdf.Layer) -> Sdf.Layer:
 def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
     """Write *text* (UTF-8) to *path* through a temporary file in the same folder."""
     target = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=target.suffix, dir=target.parent)
+    tmp = temp_beside(target)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+        with open(tmp, "w", encoding="utf-8", newline="\n") as fh:
             fh.write(text)
         os.chmod(tmp, 0o644)
         os.replace(tmp, target)
     except OSError as exc:
         _remove_quietly(tmp)
-        raise OutputError(f"writing failed: {exc}", file=target) from exc
+        raise write_failed(target, exc) from None
     return target
 
 
