@@ -69,7 +69,7 @@ from usdrig import hooks as _hooks
 from usdrig.checks.validate import Finding, validate_file, validate_stage
 from usdrig.core.paths import refuse_output_over_inputs
 from usdrig.errors import InputError, OutputError, OutputPathError, UsdrigError
-from usdrig.io import load_motion, load_scene
+from usdrig.io import ReadOptions, load_motion, load_scene
 from usdrig.io.usd import USD_EXTENSIONS, read_usd
 from usdrig.motion.animate import Animated, animate
 from usdrig.motion.mapping import JointMapping
@@ -83,7 +83,15 @@ from usdrig.rig.rigged import Rig
 from usdrig.usd.rig_stage import rig_to_stage
 from usdrig.usd.stage import check_output_path, save_stage, write_text_atomic
 
-__all__ = ["Options", "PreviewResult", "Result", "preview", "preview_model", "rig"]
+__all__ = [
+    "Options",
+    "PreviewResult",
+    "ReadOptions",
+    "Result",
+    "preview",
+    "preview_model",
+    "rig",
+]
 
 
 @dataclass(frozen=True)
@@ -99,6 +107,8 @@ class Options:
     # parent's (usdrig.rig.attachment); "none": the clip's turns as they are.
     joint_limits: str = "geometry"
     rig: RigOptions = field(default_factory=RigOptions)  # everything else of the method
+    # Where the readers may go (glTF URIs, USD layers) and how big inputs may be.
+    read: ReadOptions = field(default_factory=ReadOptions)
 
     def __post_init__(self) -> None:
         if self.components not in MODES:
@@ -230,18 +240,18 @@ def rig(
     clip = None
     if motion is not None:  # first: a bad clip fails before the model's work
         t0 = time.perf_counter()
-        clip = load_motion(motion)
+        clip = load_motion(motion, opts.read)
         timings["read_motion"] = time.perf_counter() - t0
         say(f"read {os.fspath(motion)}: {clip.skeleton.n_joints} joints, {clip.n_frames} frames")
 
     # 1. Read and split.
     t0 = time.perf_counter()
     if isinstance(model, Usd.Stage):
-        scene = read_usd(model)
+        scene = read_usd(model, opts.read)
         model_text = model.GetRootLayer().identifier
         layer_input = model.GetRootLayer().realPath
     else:
-        scene = load_scene(model)
+        scene = load_scene(model, opts.read)
         model_text = os.fspath(model)
         layer_input = model_text
     timings["read"] = time.perf_counter() - t0

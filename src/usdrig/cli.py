@@ -89,6 +89,7 @@ def _parser_inspect(sub: argparse._SubParsersAction) -> None:
         help="also draw the components in distinct colours with the contact graph over them "
         "(nodes at component centres, contact edges solid, proximity edges dashed)",
     )
+    _add_read(p, model=True)
 
 
 def _add_components(p: argparse.ArgumentParser) -> None:
@@ -99,6 +100,93 @@ def _add_components(p: argparse.ArgumentParser) -> None:
         help="islands: connected triangle sets after welding (default); "
         "prims: one per glTF node primitive or USD Mesh prim",
     )
+
+
+def _add_read(
+    p: argparse.ArgumentParser, *, model: bool = False, clip: bool = False, usd: bool = False
+) -> None:
+    """The options of usdrig.io.options.ReadOptions that the command's inputs need."""
+    g = p.add_argument_group(
+        "confinement and limits",
+        "for files from anyone (see docs/reliability.md); a file over a limit is refused "
+        "with exit 2",
+    )
+    from usdrig.io.options import ReadOptions
+
+    d = ReadOptions()
+    if model:
+        g.add_argument(
+            "--allow-path",
+            action="append",
+            default=[],
+            metavar="DIR",
+            help="glTF: also read buffer and image URIs that resolve inside DIR (repeatable); "
+            "by default only the model's own folder, never an absolute path",
+        )
+    if model or usd:
+        g.add_argument(
+            "--confine",
+            action="append",
+            default=[],
+            metavar="DIR",
+            help="USD: every layer the stage composes must resolve inside DIR, checked "
+            "before it is read (repeatable); by default USD references are free",
+        )
+    g.add_argument(
+        "--max-file-mb",
+        type=_positive_float,
+        default=d.max_file_mb,
+        metavar="MB",
+        help=f"largest input file (default {d.max_file_mb:g})",
+    )
+    if model:
+        g.add_argument(
+            "--max-triangles",
+            type=_positive_int,
+            default=d.max_triangles,
+            metavar="N",
+            help=f"most triangles of a model (default {d.max_triangles})",
+        )
+    if clip:
+        g.add_argument(
+            "--max-joints",
+            type=_positive_int,
+            default=d.max_joints,
+            metavar="N",
+            help=f"most joints of a clip (default {d.max_joints})",
+        )
+        g.add_argument(
+            "--max-frames",
+            type=_positive_int,
+            default=d.max_frames,
+            metavar="N",
+            help=f"most frames of a clip (default {d.max_frames})",
+        )
+
+
+def _read_options(args: argparse.Namespace):
+    """The ReadOptions the command line asks for."""
+    from usdrig.io.options import ReadOptions
+
+    d = ReadOptions()
+    return ReadOptions(
+        allow_paths=tuple(getattr(args, "allow_path", ())),
+        confine=tuple(getattr(args, "confine", ())),
+        max_file_mb=getattr(args, "max_file_mb", d.max_file_mb),
+        max_triangles=getattr(args, "max_triangles", d.max_triangles),
+        max_joints=getattr(args, "max_joints", d.max_joints),
+        max_frames=getattr(args, "max_frames", d.max_frames),
+    )
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive whole number: {text!r}")
+    return v
 
 
 def _add_epsilon(p: argparse.ArgumentParser) -> None:
@@ -134,6 +222,7 @@ def _parser_rig(sub: argparse._SubParsersAction) -> None:
         "untouched input (meshes keep their paths, bound by overs)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress output")
+    _add_read(p, model=True)
 
 
 def _parser_motion(sub: argparse._SubParsersAction) -> None:
@@ -178,6 +267,7 @@ def _parser_motion(sub: argparse._SubParsersAction) -> None:
         help="stage metres per unit (default: the clip's); translations are rescaled",
     )
     p.add_argument("--quiet", action="store_true", help="no progress output")
+    _add_read(p, clip=True)
 
 
 def _parser_check(sub: argparse._SubParsersAction) -> None:
@@ -212,6 +302,7 @@ def _parser_check(sub: argparse._SubParsersAction) -> None:
         default=None,
         help="with --fix: write the repaired stage here (default STEM.fixed.EXT beside it)",
     )
+    _add_read(p, usd=True)
 
 
 def _parser_preview(sub: argparse._SubParsersAction) -> None:
@@ -263,6 +354,7 @@ def _parser_preview(sub: argparse._SubParsersAction) -> None:
         help="write one image per frame into DIR instead (DIR/<OUT stem>.0000<OUT ext>, ...)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress output")
+    _add_read(p, usd=True)
 
 
 def _parser_demo(sub: argparse._SubParsersAction) -> None:
@@ -335,11 +427,12 @@ def cmd_inspect(args: argparse.Namespace) -> int:
 
         check_image_path(args.preview)
         refuse_output_over_inputs(args.preview, [args.model])
-    rep = inspect_model(args.model, args.components, graph=args.graph)
+    read = _read_options(args)
+    rep = inspect_model(args.model, args.components, graph=args.graph, read=read)
     if args.preview is not None:
         from usdrig.api import preview_model
 
-        preview_model(args.model, args.preview, components=args.components)
+        preview_model(args.model, args.preview, components=args.components, read=read)
         print(f"usdrig: wrote {args.preview}", file=sys.stderr)
     if args.json:
         print(json.dumps(rep, indent=1, sort_keys=True))
@@ -355,7 +448,7 @@ def cmd_rig(args: argparse.Namespace) -> int:
     res = rig(
         args.model,
         output=args.out,
-        options=Options(components=args.components, epsilon=args.epsilon),
+        options=Options(components=args.components, epsilon=args.epsilon, read=_read_options(args)),
         as_layer=args.as_layer,
         progress=con.progress,
     )
@@ -380,7 +473,7 @@ def cmd_motion(args: argparse.Namespace) -> int:
         up_axis=args.up_axis,
         meters_per_unit=args.meters_per_unit,
     )
-    res = write_motion(args.bvh, args.out, opts, progress=con.progress)
+    res = write_motion(args.bvh, args.out, opts, progress=con.progress, read=_read_options(args))
     for w in res.warnings:
         con.warn(w)
     con.progress(
@@ -402,6 +495,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     code, files, total = 0, [], counts([])
     for path in args.stages:
         try:
+            held = _confined(path, args)  # noqa: F841  (held open while the file is checked)
             res = check_file(path, fix=args.fix, in_place=args.in_place, out=args.output)
         except UsdrigError as err:
             code = max(code, err.exit_code)
@@ -433,6 +527,19 @@ def cmd_check(args: argparse.Namespace) -> int:
         doc = {"files": files, "counts": total, "strict": args.strict, "exit_code": code}
         print(json.dumps(doc, indent=1, sort_keys=True))
     return code
+
+
+def _confined(path: str, args: argparse.Namespace) -> list:
+    """With --confine, the stage's layers, each checked to lie inside before it was read.
+
+    The caller holds them while the stage is opened, so that USD finds them
+    open and reads nothing that was not checked (usdrig.io.usd_confine).
+    """
+    if not args.confine or not os.path.isfile(path):
+        return []
+    from usdrig.io.usd_confine import confined_layers
+
+    return confined_layers(path, args.confine)
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -531,6 +638,7 @@ def main_job_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.add_argument("--debug", action="store_true", help="show a traceback on unexpected errors")
+    _add_read(p, model=True, clip=True)
     return p
 
 
@@ -558,6 +666,7 @@ def run_main_job(args: argparse.Namespace, con: Console) -> int:
             motion_up_axis=args.motion_up_axis,
             root_motion=args.root_motion,
             joint_limits=args.joint_limits,
+            read=_read_options(args),
         ),
         mapping=args.mapping,
         mapping_output=args.mapping_out,
@@ -606,6 +715,7 @@ def cmd_preview(args: argparse.Namespace) -> int:
     from usdrig.api import preview
 
     con = Console(args.quiet)
+    held = _confined(args.stage, args)  # noqa: F841  (held open while the stage is drawn)
     res = preview(
         args.stage,
         args.out,

@@ -16,9 +16,18 @@ from pathlib import Path
 
 from usdrig.errors import InputError
 from usdrig.io.clip import Motion
+from usdrig.io.options import DEFAULT_READ, ReadOptions, file_size_checked
 from usdrig.io.scene import Scene
 
-__all__ = ["MODEL_EXTENSIONS", "MOTION_EXTENSIONS", "Motion", "Scene", "load_motion", "load_scene"]
+__all__ = [
+    "MODEL_EXTENSIONS",
+    "MOTION_EXTENSIONS",
+    "Motion",
+    "ReadOptions",
+    "Scene",
+    "load_motion",
+    "load_scene",
+]
 
 MODEL_EXTENSIONS = (".gltf", ".glb", ".usd", ".usda", ".usdc", ".usdz")
 MOTION_EXTENSIONS = (".bvh",)
@@ -39,21 +48,25 @@ def _existing(path: str | os.PathLike[str], kinds: tuple[str, ...], what: str) -
     return p
 
 
-def load_scene(path: str | os.PathLike[str]) -> Scene:
-    """Read a glTF/GLB or USD model into a :class:`usdrig.io.scene.Scene`."""
-    p = _existing(path, MODEL_EXTENSIONS, "model")
+def load_scene(path: str | os.PathLike[str], read: ReadOptions = DEFAULT_READ) -> Scene:
+    """Read a glTF/GLB or USD model into a :class:`usdrig.io.scene.Scene`.
+
+    *read* says where the reader may go and how big the model may be
+    (:mod:`usdrig.io.options`).
+    """
+    p = file_size_checked(_existing(path, MODEL_EXTENSIONS, "model"), read)
     if p.suffix.lower() in (".gltf", ".glb"):
         from usdrig.io.gltf import read_gltf
 
-        return read_gltf(p)
+        return read_gltf(p, read)
     from usdrig.io.usd import read_usd
 
-    return read_usd(p)
+    return read_usd(p, read)
 
 
-def load_motion(path: str | os.PathLike[str]) -> Motion:
-    """Read a BVH clip into a :class:`usdrig.io.clip.Motion`."""
+def load_motion(path: str | os.PathLike[str], read: ReadOptions = DEFAULT_READ) -> Motion:
+    """Read a BVH clip into a :class:`usdrig.io.clip.Motion` (within *read*'s limits)."""
     p = _existing(path, MOTION_EXTENSIONS, "motion")
     from usdrig.io.bvh import read_bvh
 
-    return read_bvh(p)
+    return read_bvh(p, read)

@@ -39,12 +39,12 @@ import io
 import os
 import re
 import warnings
-from pathlib import Path
 
 import numpy as np
 
 from usdrig.errors import BvhError
 from usdrig.io.clip import POSITION_CHANNELS, ROTATION_CHANNELS, SCALE_CHANNELS, Motion, Skeleton
+from usdrig.io.options import DEFAULT_READ, ReadOptions, file_size_checked
 
 __all__ = ["read_bvh", "parse_bvh"]
 
@@ -64,13 +64,15 @@ _CHANNEL_LOOKUP = {c.lower(): c for c in _ALL_CHANNELS}
 _CHANNEL_HINT = "valid channel names are " + ", ".join(_ALL_CHANNELS)
 
 
-def read_bvh(path: str | os.PathLike[str]) -> Motion:
+def read_bvh(path: str | os.PathLike[str], read: ReadOptions = DEFAULT_READ) -> Motion:
     """Read a BVH file.
 
     Parameters
     ----------
     path : path-like
         The ``.bvh`` file.
+    read : ReadOptions
+        The limits on file size, joints and frames (:mod:`usdrig.io.options`).
 
     Returns
     -------
@@ -84,7 +86,7 @@ def read_bvh(path: str | os.PathLike[str]) -> Motion:
         The file cannot be read or is malformed; the message names the file,
         the 1-based line, what is wrong and what to do.
     """
-    p = Path(path)
+    p = file_size_checked(path, read)
     try:
         raw = p.read_bytes()
     except FileNotFoundError:
@@ -101,10 +103,10 @@ def read_bvh(path: str | os.PathLike[str]) -> Motion:
         # decodes any byte, and numbers and keywords are ASCII either way.
         text = raw.decode("latin-1")
         notes.append(f"{p}: file is not UTF-8; decoded as Latin-1")
-    return _parse(text, str(p), notes)
+    return _parse(text, str(p), notes, read)
 
 
-def parse_bvh(text: str, file: str = "<string>") -> Motion:
+def parse_bvh(text: str, file: str = "<string>", read: ReadOptions = DEFAULT_READ) -> Motion:
     """Parse BVH text; see :func:`read_bvh`.
 
     Parameters
@@ -113,8 +115,10 @@ def parse_bvh(text: str, file: str = "<string>") -> Motion:
         The whole file's text (any line endings).
     file : str
         Name used in messages and stored as ``Motion.file``.
+    read : ReadOptions
+        The limits on joints and frames.
     """
-    return _parse(text, file, [])
+    return _parse(text, file, [], read)
 
 
 # --------------------------------------------------------------------------- scanner
@@ -605,7 +609,7 @@ def _read_data(
 # --------------------------------------------------------------------------- whole file
 
 
-def _parse(text: str, file: str, notes: list[str]) -> Motion:
+def _parse(text: str, file: str, notes: list[str], read: ReadOptions = DEFAULT_READ) -> Motion:
     # Universal newlines: '\r\n' and old Mac '\r' both end a line, so that line
     # numbers in messages match what an editor shows.
     if "\r" in text:
@@ -613,7 +617,10 @@ def _parse(text: str, file: str, notes: list[str]) -> Motion:
     text = text.removeprefix("\ufeff")
     sc = _Scanner(text, file)
     h, _ = _read_hierarchy(sc, notes)
+    read.over("joints", len(h.names), "max_joints", file=file, where="HIERARCHY")
     n_frames, frames_line, time_text = _read_motion_header(sc)
+    # Before the data is parsed: a frame count costs memory even without data lines.
+    read.over("frames", n_frames, "max_frames", file=file, where=f"line {frames_line}")
     channels = tuple(ch or () for ch in h.channels)
     counts = np.array([len(ch) for ch in channels], np.int64)
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)

@@ -52,11 +52,11 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from urllib.parse import unquote
 
 import numpy as np
 
 from usdrig.io.gltf_document import _INDEX_TYPES, _MESHOPT, _MESHOPT_HINT, _Document
+from usdrig.io.options import DEFAULT_READ, ReadOptions
 from usdrig.io.scene import PrimInfo, Scene
 
 __all__ = ["read_gltf"]
@@ -97,7 +97,7 @@ _HONOURED_EXTENSIONS = frozenset(
 _HONOURED_PREFIXES = ("KHR_materials_",)
 
 
-def read_gltf(path: str | os.PathLike[str]) -> Scene:
+def read_gltf(path: str | os.PathLike[str], read: ReadOptions = DEFAULT_READ) -> Scene:
     """Read a glTF 2.0 file into a world-space triangle soup.
 
     Parameters
@@ -105,6 +105,9 @@ def read_gltf(path: str | os.PathLike[str]) -> Scene:
     path : str or path-like
         A ``.gltf`` (JSON, with external or data-URI buffers) or ``.glb`` file.
         The container is recognised by its first bytes, not by its suffix.
+    read : ReadOptions
+        Where buffer and image URIs may lead (the model's folder and
+        ``allow_paths``) and the size limits (:mod:`usdrig.io.options`).
 
     Returns
     -------
@@ -123,7 +126,7 @@ def read_gltf(path: str | os.PathLike[str]) -> Scene:
         On a missing or malformed file, or an unsupported required extension;
         the message is one line naming the file and the JSON location.
     """
-    return _Reader(Path(path)).read()
+    return _Reader(Path(path), read).read()
 
 
 def _quat_matrix(q: np.ndarray) -> np.ndarray:
@@ -303,6 +306,8 @@ class _Reader(_Document):
         if len(counts) != 1:
             raise self.error("attributes are missing or disagree in count", where)
         n = counts.pop()
+        # An instance draws at least one triangle: cap the count before its matrices.
+        self.read_options.over("instances", n, "max_triangles", file=self.file, where=where)
         m = np.zeros((n, 4, 4))
         m[:, 3, 3] = 1.0
         q = found.get("ROTATION", np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)))
@@ -438,7 +443,7 @@ class _Reader(_Document):
             uri = self.field(image, "uri", f"images[{i}]", str, None)
             if uri is None or uri.startswith("data:") or "://" in uri:
                 continue
-            if not (self.path.parent / unquote(uri)).is_file():
+            if not self.local_file(uri, f"images[{i}].uri", "image").is_file():
                 self.warnings.append(
                     f"images[{i}]: texture file {uri!r} not found; geometry is read without it"
                 )
@@ -492,6 +497,7 @@ class _Reader(_Document):
         groups: list[int] = []
         n_groups = 0
         n_points = 0
+        n_tris = 0
         mesh_nodes = 0
         for i, world in nodes:
             node = self.table("nodes")[i]
@@ -517,6 +523,11 @@ class _Reader(_Document):
                 if geom is None:
                     continue
                 local, tris = geom
+                # Instancing multiplies triangles without bytes: cap before placing them.
+                n_tris += tris.shape[0] * len(uses)
+                self.read_options.over(
+                    "triangles", n_tris, "max_triangles", file=self.file, where=pw
+                )
                 mat_name, color = self.material(prims[k], pw)
                 for u, (use_label, matrix) in enumerate(uses):
                     with np.errstate(over="ignore", invalid="ignore"):

@@ -16,6 +16,8 @@ import base64
 import binascii
 import json
 import math
+import os
+import re
 import struct
 from pathlib import Path
 from typing import Any
@@ -23,7 +25,9 @@ from urllib.parse import unquote, unquote_to_bytes
 
 import numpy as np
 
+from usdrig.core.paths import inside
 from usdrig.errors import GltfError
+from usdrig.io.options import DEFAULT_READ, ReadOptions, file_size_checked
 
 _GLB_MAGIC = b"glTF"
 _GLB_HEADER = 12
@@ -55,6 +59,13 @@ _MESHOPT_HINT = (
     "or gltf-transform copy in.glb out.glb"
 )
 
+# "C:/x", "C:\\x": a drive letter, absolute on Windows; "\\\\host\\share": a UNC path.
+_WINDOWS_ABSOLUTE = re.compile(r"^(?:[A-Za-z]:|[\\/]{2})")
+_CONFINE_HINT = (
+    "glTF URIs are relative to the asset: put the file in the model's folder, "
+    "or allow its folder with --allow-path DIR (ReadOptions.allow_paths) if it is trusted"
+)
+
 _MISSING: Any = object()
 _EXPECTED = {
     int: "a non-negative integer",
@@ -78,9 +89,10 @@ def _finite_number(value: Any) -> bool:
 class _Document:
     """State of one read: the document, its buffers and decoded accessors."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, read: ReadOptions = DEFAULT_READ) -> None:
         self.path = path
         self.file = str(path)
+        self.read_options = read
         self.doc: dict = {}
         self.glb_bin: memoryview | None = None
         self.format = "gltf"
@@ -152,7 +164,31 @@ class _Document:
 
     # -- pass 1: document ------------------------------------------------------------
 
+    def local_file(self, uri: str, where: str, what: str) -> Path:
+        """The file a relative URI names, refused when it resolves outside the allowed folders.
+
+        The URI is percent-decoded and resolved against the model's folder,
+        symlinks followed; it must land inside that folder or inside one of
+        ``ReadOptions.allow_paths``. Absolute paths are refused unless they
+        land inside an allowed folder: they are not references relative to
+        the asset. The check comes before anything is read or even stat'ed.
+        """
+        rel = unquote(uri)
+        allowed = self.read_options.allow_paths
+        if os.path.isabs(rel) or _WINDOWS_ABSOLUTE.match(rel):
+            file = Path(rel)
+            if not (allowed and inside(file, allowed)):
+                raise self.error(f"{what} uri {uri!r} is an absolute path", where, _CONFINE_HINT)
+            return file
+        file = self.path.parent / rel
+        if not inside(file, [self.path.parent, *allowed]):
+            raise self.error(
+                f"{what} uri {uri!r} points outside the model's folder", where, _CONFINE_HINT
+            )
+        return file
+
     def load_document(self) -> None:
+        file_size_checked(self.path, self.read_options)
         try:
             raw = self.path.read_bytes()
         except FileNotFoundError:
@@ -275,7 +311,9 @@ class _Document:
                 hint="download it and refer to it by a relative path",
             )
         else:
-            file = self.path.parent / unquote(uri)
+            file = file_size_checked(
+                self.local_file(uri, f"{where}.uri", "buffer"), self.read_options, where
+            )
             try:
                 data = file.read_bytes()
             except FileNotFoundError:

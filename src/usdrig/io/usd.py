@@ -65,6 +65,7 @@ import numpy as np
 from pxr import Sdf, Usd, UsdGeom, UsdShade, UsdSkel
 
 from usdrig.errors import UsdInputError
+from usdrig.io.options import DEFAULT_READ, ReadOptions
 from usdrig.io.scene import PrimInfo, Scene
 from usdrig.io.usd_look import _materials_and_colors, _texture_warnings
 from usdrig.io.usd_mesh import _Notes, _read_mesh, triangulate
@@ -81,7 +82,7 @@ __all__ = ["USD_EXTENSIONS", "read_usd", "triangulate"]
 _PREDICATE = Usd.TraverseInstanceProxies()
 
 
-def read_usd(source: str | os.PathLike[str] | Usd.Stage) -> Scene:
+def read_usd(source: str | os.PathLike[str] | Usd.Stage, read: ReadOptions = DEFAULT_READ) -> Scene:
     """Read a USD file or an open stage into a world-space triangle soup.
 
     Parameters
@@ -90,6 +91,9 @@ def read_usd(source: str | os.PathLike[str] | Usd.Stage) -> Scene:
         A ``.usd``, ``.usda``, ``.usdc`` or ``.usdz`` file, or an already open
         stage (read as it is; its root layer's identifier becomes
         ``Scene.file``).
+    read : ReadOptions
+        ``confine``: folders every layer of the stage must lie in, checked
+        before each is read (:mod:`usdrig.io.usd_confine`); the triangle limit.
 
     Returns
     -------
@@ -114,8 +118,8 @@ def read_usd(source: str | os.PathLike[str] | Usd.Stage) -> Scene:
     warnings: list[str] = []
     diagnostics: list[str] = []
     with _trapped_diagnostics(diagnostics):
-        stage, file, fmt = _open(source, warnings)
-        scene = _read_stage(stage, file, fmt, warnings)
+        stage, file, fmt = _open(source, warnings, read.confine)
+        scene = _read_stage(stage, file, fmt, warnings, read)
     # USD's own diagnostics are known only once the trap closes.
     extra = tuple(d for d in diagnostics if d not in scene.warnings)
     return replace(scene, warnings=scene.warnings + extra) if extra else scene
@@ -141,7 +145,9 @@ class _Survey:
     variant_sets: dict[str, dict[str, str]]
 
 
-def _read_stage(stage: Usd.Stage, file: str, fmt: str, warnings: list[str]) -> Scene:
+def _read_stage(
+    stage: Usd.Stage, file: str, fmt: str, warnings: list[str], read: ReadOptions = DEFAULT_READ
+) -> Scene:
     warnings.extend(_composition_warnings(stage))
     up_axis, mpu, up_authored, mpu_authored = _units(stage, warnings)
     survey = _survey(stage)
@@ -158,11 +164,15 @@ def _read_stage(stage: Usd.Stage, file: str, fmt: str, warnings: list[str]) -> S
     parts = []
     notes = _Notes()
     kept = []
+    n_tris = 0
     for prim in survey.meshes:
         part = _read_mesh(prim, file, xforms, bind_placement.get(prim.GetPath()), notes)
         if part is None:
             survey.skipped["empty"] = survey.skipped.get("empty", 0) + 1
             continue
+        n_tris += part.triangles.shape[0]
+        where = f"<{prim.GetPath()}>"
+        read.over("triangles", n_tris, "max_triangles", file=file, where=where)
         parts.append(part)
         kept.append(prim)
     warnings.extend(notes.lines())

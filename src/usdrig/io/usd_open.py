@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import os
 import re
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
 from pxr import Sdf, Tf, Usd
 
 from usdrig.errors import UsdInputError
+from usdrig.io.usd_confine import confined_layers, refuse_unconfined_layers
 
 USD_EXTENSIONS = (".usd", ".usda", ".usdc", ".usdz")
 _DEFAULT = Usd.TimeCode.Default()  # every reader reads authored values at the default time
@@ -26,8 +27,14 @@ _DEFAULT = Usd.TimeCode.Default()  # every reader reads authored values at the d
 # 1. Open
 
 
-def _open(source: str | os.PathLike[str] | Usd.Stage, warnings: list[str]) -> tuple:
+def _open(
+    source: str | os.PathLike[str] | Usd.Stage,
+    warnings: list[str],
+    confine: Sequence[str] = (),
+) -> tuple:
     if isinstance(source, Usd.Stage):
+        if confine:
+            refuse_unconfined_layers(source, source.GetRootLayer().identifier, confine)
         layer = source.GetRootLayer()
         loadable = {str(p) for p in source.FindLoadable()}
         loaded = {str(p) for p in source.GetLoadSet()}
@@ -50,6 +57,8 @@ def _open(source: str | os.PathLike[str] | Usd.Stage, warnings: list[str]) -> tu
             file=path,
             hint=f"give a {', '.join(USD_EXTENSIONS)} file",
         )
+    # With confine, every layer is checked, then opened, before the stage composes them.
+    held = confined_layers(path, confine) if confine else []
     try:
         stage = Usd.Stage.Open(str(path), Usd.Stage.LoadAll)
     except Exception as exc:  # pxr raises Tf.ErrorException; nothing from it may escape raw
@@ -62,6 +71,9 @@ def _open(source: str | os.PathLike[str] | Usd.Stage, warnings: list[str]) -> tu
         ) from None
     if stage is None:
         raise UsdInputError("USD cannot open it", file=path, hint="check it is a USD file")
+    if confine:
+        refuse_unconfined_layers(stage, str(path), confine)
+    del held  # the stage holds the layers it uses
     return stage, str(path), path.suffix.lower()[1:]
 
 

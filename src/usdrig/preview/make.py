@@ -21,6 +21,7 @@ from pxr import Usd
 
 from usdrig.core.paths import refuse_output_over_inputs
 from usdrig.errors import InputError, OutputPathError
+from usdrig.io.options import ReadOptions
 from usdrig.preview.image import check_image_path, write_image
 from usdrig.preview.posing import pose_stage, stage_times
 from usdrig.preview.sheet import (
@@ -171,8 +172,13 @@ def preview_model(
     components: str = "islands",
     views: str | Sequence[str] = DEFAULT_VIEWS,
     size: str | int | tuple[int, int] = 400,
+    read: ReadOptions | None = None,
 ) -> PreviewResult:
-    """Draw a model's components in distinct colours with its contact graph over them."""
+    """Draw a model's components in distinct colours with its contact graph over them.
+
+    *read*: where the reader may go and how big the model may be
+    (:mod:`usdrig.io.options`).
+    """
     from usdrig.io import load_scene
     from usdrig.rig.components import split
     from usdrig.rig.contact import CONTACT, PROXIMITY, contact_graph
@@ -181,7 +187,7 @@ def preview_model(
     width, height = parse_size(size)
     view_list = parse_views(views)
     out = check_image_path(output) if output is not None else None
-    scene = load_scene(model)
+    scene = load_scene(model, read or ReadOptions())
     parts = split(scene, components)
     samples = sample_components(parts)
     graph = contact_graph(parts, samples)

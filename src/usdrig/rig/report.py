@@ -7,11 +7,16 @@ import os
 import numpy as np
 
 from usdrig.io import load_scene
+from usdrig.io.options import DEFAULT_READ, ReadOptions
 from usdrig.rig.components import split
 
 
 def inspect_model(
-    path: str | os.PathLike[str], mode: str = "islands", *, graph: bool = False
+    path: str | os.PathLike[str],
+    mode: str = "islands",
+    *,
+    graph: bool = False,
+    read: ReadOptions = DEFAULT_READ,
 ) -> dict:
     """Facts about the model at *path*: format, axes, units, counts, bbox, warnings.
 
@@ -20,9 +25,10 @@ def inspect_model(
     ``bbox_min``, ``bbox_max``, ``bbox_size``, ``warnings``, plus whatever the
     reader reports about meshes, skins and animations already in the file
     (under ``file_contents``). With *graph*, ``graph`` holds the contact graph's
-    nodes, contact and proximity edges and pieces before repair.
+    nodes, contact and proximity edges and pieces before repair. *read*: where the
+    reader may go and how big the model may be (:mod:`usdrig.io.options`).
     """
-    scene = load_scene(path)
+    scene = load_scene(path, read)
     model = split(scene, mode)
     lo, hi = scene.bbox
     counts = np.bincount(model.tri_component, minlength=model.n_components)

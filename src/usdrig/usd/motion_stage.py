@@ -25,6 +25,7 @@ from scipy.spatial.transform import Rotation
 
 from usdrig.core.names import valid_identifier
 from usdrig.io.clip import Motion
+from usdrig.io.options import ReadOptions
 from usdrig.motion.kinematics import local_transforms
 from usdrig.usd import schema
 from usdrig.usd import skel as usdskel
@@ -194,10 +195,12 @@ def write_motion(
     out_path: str | os.PathLike[str],
     options: MotionOptions | None = None,
     progress: Callable[[str], None] | None = None,
+    read: ReadOptions | None = None,
 ) -> MotionStageResult:
     """Read *bvh_path*, convert it and save it atomically to *out_path*.
 
-    *progress*, if given, receives one short message per stage of the work.
+    *progress*, if given, receives one short message per stage of the work;
+    *read* holds the limits on the clip (:mod:`usdrig.io.options`).
     """
     from usdrig.core.paths import refuse_output_over_inputs
     from usdrig.io import load_motion
@@ -206,7 +209,7 @@ def write_motion(
     say = progress or (lambda _msg: None)
     check_output_path(out_path)  # fail on a bad target before parsing a long clip
     refuse_output_over_inputs(out_path, [bvh_path])
-    motion = load_motion(bvh_path)
+    motion = load_motion(bvh_path, read or ReadOptions())
     say(f"read {bvh_path}: {motion.skeleton.n_joints} joints, {motion.n_frames} frames")
     result = motion_to_stage(motion, options)
     say("authored Skeleton and SkelAnimation")
