@@ -50,6 +50,25 @@ class UsdrigError(Exception):
         return text
 
 
+def exception_text(exc: BaseException) -> str:
+    """``str(exc)``, or as much of it as can be told, when its text is not valid UTF-8.
+
+    ``pxr``'s ``Tf.ErrorException`` decodes USD's messages as UTF-8 when it is
+    printed, and a message that quotes a corrupt file's bytes raises
+    ``UnicodeDecodeError`` instead (found by fuzzing crate files).
+    """
+    try:
+        return str(exc)
+    except UnicodeDecodeError:
+        parts = []
+        for arg in getattr(exc, "args", ()):
+            try:
+                parts.append(str(arg))
+            except UnicodeDecodeError:
+                parts.append("(a message quoting bytes that are not UTF-8)")
+        return "; ".join(parts) or type(exc).__name__
+
+
 class InputError(UsdrigError):
     """The input cannot be read: missing, unknown format, malformed or unsupported."""
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pxr import Usd, UsdValidation
 
 from usdrig.checks import registry as _registry  # noqa: F401  (registers usdrig's rules first)
-from usdrig.errors import UsdInputError
+from usdrig.errors import UsdInputError, exception_text
 
 _SEVERITY = {
     UsdValidation.ValidationErrorType.Error: "error",
@@ -73,7 +73,7 @@ def open_stage(path: str | os.PathLike[str]) -> Usd.Stage:
     try:
         stage = Usd.Stage.Open(str(path))
     except Exception as exc:  # Tf.ErrorException, one "Error in ... : 'message'" per error
-        what, where = _usd_error_text(str(exc), str(path))
+        what, where = _usd_error_text(exception_text(exc), str(path))
         raise UsdInputError(
             what, file=path, where=where, hint="check that it is a valid USD file"
         ) from exc

@@ -62,7 +62,7 @@ import os
 from dataclasses import dataclass, replace
 
 import numpy as np
-from pxr import Sdf, Usd, UsdGeom, UsdShade, UsdSkel
+from pxr import Sdf, Tf, Usd, UsdGeom, UsdShade, UsdSkel
 
 from usdrig.errors import UsdInputError
 from usdrig.io.options import DEFAULT_READ, ReadOptions
@@ -74,6 +74,7 @@ from usdrig.io.usd_open import (
     USD_EXTENSIONS,
     _clean,
     _open,
+    _summarise_tf_error,
     _trapped_diagnostics,
 )
 
@@ -119,7 +120,16 @@ def read_usd(source: str | os.PathLike[str] | Usd.Stage, read: ReadOptions = DEF
     diagnostics: list[str] = []
     with _trapped_diagnostics(diagnostics):
         stage, file, fmt = _open(source, warnings, read.confine)
-        scene = _read_stage(stage, file, fmt, warnings, read)
+        try:
+            scene = _read_stage(stage, file, fmt, warnings, read)
+        except Tf.ErrorException as exc:  # a composition error met while reading prims
+            where, what = _summarise_tf_error(exc)
+            raise UsdInputError(
+                f"USD cannot read it: {what}",
+                file=file,
+                where=where,
+                hint="fix the file; usdcat or usdview show USD's full diagnostics",
+            ) from None
     # USD's own diagnostics are known only once the trap closes.
     extra = tuple(d for d in diagnostics if d not in scene.warnings)
     return replace(scene, warnings=scene.warnings + extra) if extra else scene

@@ -153,7 +153,8 @@ def _read_mesh(
             notes.add("bind_placement", path)
         matrix = bind
     # Gf matrices act on row vectors: p_world = p @ M[:3, :3] + M[3, :3].
-    world = local @ matrix[:3, :3] + matrix[3, :3]
+    with np.errstate(all="ignore"):  # NaN and overflow are reported just below
+        world = local @ matrix[:3, :3] + matrix[3, :3]
     finite = np.isfinite(world).all(axis=1)
     if not finite.all():
         first = int(np.flatnonzero(~finite)[0])

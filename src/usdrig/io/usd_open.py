@@ -16,7 +16,7 @@ from pathlib import Path
 
 from pxr import Sdf, Tf, Usd
 
-from usdrig.errors import UsdInputError
+from usdrig.errors import UsdInputError, exception_text
 from usdrig.io.usd_confine import confined_layers, refuse_unconfined_layers
 
 USD_EXTENSIONS = (".usd", ".usda", ".usdc", ".usdz")
@@ -104,7 +104,7 @@ def _clean(text: str) -> str:
 
 def _summarise_tf_error(exc: Exception) -> tuple[str | None, str]:
     """(where, what) from a Tf.ErrorException: its first, most specific, message."""
-    raw = str(exc)
+    raw = exception_text(exc)
     messages = [m.strip() for m in _TF_ERROR.findall(raw) if m.strip()]
     first = messages[0] if messages else (raw.strip() or type(exc).__name__)
     where = None
