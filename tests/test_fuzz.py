@@ -175,6 +175,9 @@ FOUND = [
     ("usdc", "flip_bits", 3924095084, ["check", "{in}"]),
     ("usda", "flip_bits", 502739574, ["check", "{in}", "--fix", "-o", "{out}.usda"]),
     ("usda", "replace_number", 3020804471, ["inspect", "{in}"]),
+    # Coordinates near 1e308 overflowed in the weld tolerance: numpy's RuntimeWarning
+    # on stderr before the one-line error.
+    ("glb", "replace_number", 3121626655, ["rig", "{in}", "{out}.usda", "--quiet"]),
 ]
 
 

@@ -14,6 +14,7 @@ import json
 import os
 import sys
 import time
+import warnings
 from collections.abc import Sequence
 
 from usdrig.core.version import __version__
@@ -750,6 +751,16 @@ COMMANDS = {
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv or os.environ.get("USDRIG_DEBUG") == "1"
+    with warnings.catch_warnings():
+        # numpy's floating-point RuntimeWarnings (overflow in a crafted file's huge
+        # numbers) are not messages for users: every result that matters is checked
+        # for NaN and infinity and reported as one line (docs/reliability.md).
+        if not debug:
+            warnings.simplefilter("ignore", RuntimeWarning)
+        return _main(argv, debug)
+
+
+def _main(argv: list[str], debug: bool) -> int:
     try:
         first = next((a for a in argv if not a.startswith("-")), None)
         if first is not None and first not in SUBCOMMANDS:
