@@ -316,7 +316,7 @@ def test_single_shell_is_refused_in_one_line(shared_data: Path, tmp_path: Path, 
     ("target", "pattern"),
     [
         ("out.obj", "unknown output extension '.obj'"),
-        ("rig", "unknown output extension ''"),
+        ("rig", "unknown output extension '(none)'"),
         ("missing/out.usda", "output folder does not exist"),
     ],
 )
@@ -332,7 +332,7 @@ def test_bad_output_path_fails_before_any_work(
     work.mkdir()
     code, _, err = run_cli("rig", robot, work / target)
     assert calls == []  # the model was not even read
-    assert code == 1
+    assert code == 2  # a wrong output name is bad input
     assert len(err.strip().splitlines()) == 1, err
     assert err.startswith("usdrig: error: ") and pattern in err
     assert list(work.iterdir()) == []
