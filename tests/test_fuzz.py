@@ -36,7 +36,7 @@ def _load_fuzz():
 fuzz = _load_fuzz()
 
 # Cases per reader in CI: measured on a 2-core shared Linux box (Python 3.11.7),
-# 2026-12-17, the whole file runs in about a minute and a half.
+# 2026-12-17, the whole file ran in 25 s (docs/reliability.md).
 EXAMPLES = {"glb": 80, "gltf": 60, "bvh": 100, "usda": 80, "usdc": 80}
 TIMEOUT = 60.0  # seconds per case; a hang is a finding
 
