@@ -50,6 +50,25 @@ class UsdrigError(Exception):
         return text
 
 
+def exception_text(exc: BaseException) -> str:
+    """``str(exc)``, or as much of it as can be told, when its text is not valid UTF-8.
+
+    ``pxr``'s ``Tf.ErrorException`` decodes USD's messages as UTF-8 when it is
+    printed, and a message that quotes a corrupt file's bytes raises
+    ``UnicodeDecodeError`` instead (found by fuzzing crate files).
+    """
+    try:
+        return str(exc)
+    except UnicodeDecodeError:
+        parts = []
+        for arg in getattr(exc, "args", ()):
+            try:
+                parts.append(str(arg))
+            except UnicodeDecodeError:
+                parts.append("(a message quoting bytes that are not UTF-8)")
+        return "; ".join(parts) or type(exc).__name__
+
+
 class InputError(UsdrigError):
     """The input cannot be read: missing, unknown format, malformed or unsupported."""
 
@@ -72,3 +91,16 @@ class OutputError(UsdrigError):
     """An output file cannot be written."""
 
     exit_code = 1
+
+
+class OutputPathError(OutputError, InputError):
+    """The output cannot be written where it was asked for, for a reason the user can fix.
+
+    A wrong extension, a folder that does not exist or cannot be written, a
+    name that is one of the inputs, a full disk: bad input (exit 2), and
+    still an :class:`OutputError` for callers that catch that. A stage that
+    fails validation is an :class:`OutputError` of its own (exit 1): usdrig's
+    fault, not the user's.
+    """
+
+    exit_code = 2

@@ -19,7 +19,9 @@ from pathlib import Path
 import numpy as np
 from pxr import Usd
 
-from usdrig.errors import InputError, OutputError
+from usdrig.core.paths import refuse_output_over_inputs
+from usdrig.errors import InputError, OutputPathError
+from usdrig.io.options import ReadOptions
 from usdrig.preview.image import check_image_path, write_image
 from usdrig.preview.posing import pose_stage, stage_times
 from usdrig.preview.sheet import (
@@ -131,7 +133,9 @@ def preview_stage(
             "--sequence needs OUT to name the images", hint="e.g. walk.png --sequence frames/"
         )
     if out is not None and sequence is None and not out.parent.is_dir():
-        raise OutputError("the output folder does not exist", file=out, hint="create it first")
+        raise OutputPathError("the output folder does not exist", file=out, hint="create it first")
+    if out is not None and not isinstance(stage, Usd.Stage):
+        refuse_output_over_inputs(out, [stage])
     st, source = _open(stage)
     wanted = _parse_times(times)
     # A sheet shows DEFAULT_FRAMES frames unless told; a sequence every whole time code.
@@ -168,8 +172,13 @@ def preview_model(
     components: str = "islands",
     views: str | Sequence[str] = DEFAULT_VIEWS,
     size: str | int | tuple[int, int] = 400,
+    read: ReadOptions | None = None,
 ) -> PreviewResult:
-    """Draw a model's components in distinct colours with its contact graph over them."""
+    """Draw a model's components in distinct colours with its contact graph over them.
+
+    *read*: where the reader may go and how big the model may be
+    (:mod:`usdrig.io.options`).
+    """
     from usdrig.io import load_scene
     from usdrig.rig.components import split
     from usdrig.rig.contact import CONTACT, PROXIMITY, contact_graph
@@ -178,7 +187,7 @@ def preview_model(
     width, height = parse_size(size)
     view_list = parse_views(views)
     out = check_image_path(output) if output is not None else None
-    scene = load_scene(model)
+    scene = load_scene(model, read or ReadOptions())
     parts = split(scene, components)
     samples = sample_components(parts)
     graph = contact_graph(parts, samples)
