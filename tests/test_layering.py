@@ -34,12 +34,14 @@ ALLOWED: dict[str, set[str]] = {
     "usdrig.preview": BASE | {"usdrig.io", "usdrig.rig", "usdrig.usd", "usdrig.checks"},
     "usdrig.demo": BASE,
     "usdrig.hooks": BASE | {"usdrig.usd"},
+    # Runs tasks it is given (usdrig.api's) in worker processes; reads outputs' provenance.
+    "usdrig.batch": BASE | {"usdrig.usd"},
     "usdrig.api": BASE
     | {"usdrig.io", "usdrig.rig", "usdrig.motion", "usdrig.usd", "usdrig.checks", "usdrig.hooks"}
-    | {"usdrig.preview"},
+    | {"usdrig.preview", "usdrig.batch"},
     "usdrig.cli": BASE
     | {"usdrig.io", "usdrig.rig", "usdrig.motion", "usdrig.usd", "usdrig.checks"}
-    | {"usdrig.preview", "usdrig.api", "usdrig.demo"},
+    | {"usdrig.preview", "usdrig.api", "usdrig.demo", "usdrig.batch"},
     "usdrig.__main__": {"usdrig.cli"},
     # The package root registers the schemas (usdrig.usd.schema) and re-exports the version.
     "usdrig": {"usdrig.core", "usdrig.usd"},

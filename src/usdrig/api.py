@@ -55,17 +55,20 @@ components with their contact graph (:mod:`usdrig.preview`).
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import time
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field, replace
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
 
 from pxr import Usd
 
 from usdrig import hooks as _hooks
+from usdrig.batch.tasks import Row as BatchRow
+from usdrig.batch.tasks import Task as BatchTask
 from usdrig.checks.validate import Finding, validate_file, validate_stage
 from usdrig.errors import InputError, OutputError, UsdrigError
 from usdrig.io import load_motion, load_scene
@@ -82,7 +85,16 @@ from usdrig.rig.rigged import Rig
 from usdrig.usd.rig_stage import rig_to_stage
 from usdrig.usd.stage import check_output_path, save_stage, write_text_atomic
 
-__all__ = ["Options", "PreviewResult", "Result", "preview", "preview_model", "rig"]
+__all__ = [
+    "BatchRow",
+    "Options",
+    "PreviewResult",
+    "Result",
+    "batch",
+    "preview",
+    "preview_model",
+    "rig",
+]
 
 
 @dataclass(frozen=True)
@@ -112,6 +124,17 @@ class Options:
             raise ValueError(
                 f"joint_limits must be one of {JOINT_LIMIT_MODES}, got {self.joint_limits!r}"
             )
+
+    def record(self) -> str:
+        """The options as compact JSON with sorted keys (epsilon applied), for provenance.
+
+        Two runs with equal records rig and animate a model the same way;
+        ``usdrig batch`` compares an output's record with its own to decide
+        whether the output is up to date.
+        """
+        values = asdict(replace(self, epsilon=None, rig=self.rig_options()))
+        del values["epsilon"]  # applied to values["rig"]["epsilon"]
+        return json.dumps(values, sort_keys=True, separators=(",", ":"))
 
     def rig_options(self) -> RigOptions:
         """The :class:`~usdrig.rig.build.RigOptions` to rig with (``epsilon`` applied)."""
@@ -263,6 +286,7 @@ def rig(
         component_count=components.n_components,
         epsilon=float(rig_opts.epsilon),
         as_layer=as_layer,
+        options=opts.record(),
     )
     warnings = [*scene.warnings, *rigged.warnings]
     animated = None
@@ -403,3 +427,126 @@ def _refuse_errors(findings: list[Finding], target: Path | None) -> None:
             hint="nothing was written; if a usdrig.pre_write hook edits the stage, try "
             "hooks=False, otherwise report it",
         )
+
+
+def batch(
+    models: Iterable[str | os.PathLike[str]],
+    motions: Iterable[str | os.PathLike[str]] = (),
+    out_dir: str | os.PathLike[str] = "usdrig-batch",
+    *,
+    model_list: str | os.PathLike[str] | None = None,
+    options: Options | None = None,
+    jobs: int | None = None,
+    scheduler: object = None,
+    timeout: float | None = None,
+    force: bool = False,
+    fmt: str = "usdc",
+    progress: Callable[[BatchRow, int, int], None] | None = None,
+    started: Callable[[int, int, str], None] | None = None,
+) -> tuple[BatchRow, ...]:
+    """Rig every model (times every clip, each as the main job does) into *out_dir*.
+
+    Each task runs :func:`rig` in a worker process of its own; outputs are
+    ``OUT_DIR/MODEL__CLIP.usdc`` (``MODEL.usdc`` without motions), written
+    atomically, with ``report.csv`` and ``report.json`` beside them. A task
+    whose output is newer than its inputs and records the same options and
+    usdrig version in its provenance is skipped (``force`` runs it again).
+    See ``docs/batch.md``.
+
+    Parameters
+    ----------
+    models, motions : paths or glob patterns
+        Models (glTF/GLB/USD) and BVH clips; ``**`` patterns recurse.
+    out_dir : path-like
+        The output folder (created if needed).
+    model_list : path-like, optional
+        A file of more model paths or patterns, one a line (``#`` comments);
+        relative lines are relative to its folder.
+    options : Options, optional
+        How every model is rigged and animated.
+    jobs : int, optional
+        Local worker processes (default: every core). Not with ``scheduler``.
+    scheduler : str, distributed.Client or cluster, optional
+        Run on a Dask distributed cluster (``pip install 'usdrig[cluster]'``)
+        instead: ``"tcp://HOST:PORT"``, a client, or e.g. a ``LocalCluster``.
+    timeout : float, optional
+        Seconds a task may take; a task past it is killed and its row says
+        ``timed out``. None: no limit.
+    force : bool
+        Run every task, up to date or not.
+    fmt : str
+        ``"usdc"`` (default) or ``"usda"``.
+    progress : callable, optional
+        ``progress(row, done, total)`` after every task.
+    started : callable, optional
+        ``started(to_run, total, where)`` once it is known what will run.
+
+    Returns
+    -------
+    tuple of BatchRow
+        One row per task in the batch's order: ``status`` is ``ok``,
+        ``skipped`` (up to date), ``refused`` (bad input), ``failed`` or
+        ``timed out``, with ``error``, the counts, ``warnings``, ``seconds``
+        and ``peak_memory_mb``.
+
+    Raises
+    ------
+    InputError
+        Bad arguments: no models, a missing input or a pattern that matches
+        nothing, ``jobs`` or ``timeout`` not positive, ``jobs`` with
+        ``scheduler``, an unreachable scheduler, an output that would be an
+        input. Nothing runs then.
+    """
+    from usdrig.batch.engine import run_batch
+    from usdrig.batch.tasks import expand_inputs, make_tasks, read_list
+    from usdrig.core.version import __version__
+
+    opts = options or Options()
+    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
+        raise InputError(f"jobs must be a whole number of at least 1, got {jobs!r}")
+    if jobs is not None and scheduler is not None:
+        raise InputError(
+            "--jobs sets the local pool's size; a Dask cluster has its own workers",
+            hint="give one of --jobs and --scheduler",
+        )
+    if timeout is not None and not (timeout > 0):
+        raise InputError(f"timeout must be a positive number of seconds, got {timeout!r}")
+    patterns = [*models]
+    if model_list is not None:
+        patterns.extend(read_list(model_list))
+    model_paths = expand_inputs(patterns, "model")
+    if not model_paths:
+        raise InputError("no models to rig", hint="give model files, patterns or --list FILE")
+    clip_paths = expand_inputs(motions, "motion")
+    if Path(out_dir).exists() and not Path(out_dir).is_dir():
+        raise InputError("the output folder is a file", file=out_dir, hint="give a folder")
+    record = opts.record()
+    tasks = make_tasks(model_paths, clip_paths, out_dir, fmt=fmt, options=opts, record=record)
+    rows = run_batch(
+        tasks,
+        _batch_task,
+        out_dir,
+        version=__version__,
+        options=record,
+        jobs=jobs,
+        scheduler=scheduler,
+        timeout=timeout,
+        force=force,
+        progress=progress,
+        started=started,
+    )
+    return tuple(rows)
+
+
+def _batch_task(task: BatchTask) -> dict:
+    """One task of :func:`batch`, in its worker process: the main job, or the rig alone."""
+    opts = task.options if isinstance(task.options, Options) else Options()
+    res = rig(task.model, task.clip or None, output=task.output, options=opts)
+    an = res.animated
+    return {
+        "components": int(res.rig.info["components"]),
+        "joints": int(res.rig.n_joints),
+        "mapped": None if res.mapping is None else int(res.mapping.n_mapped),
+        "frames": None if an is None else int(an.retargeted.animation.n_frames),
+        "warnings": list(res.warnings),
+    }

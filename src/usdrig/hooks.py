@@ -69,6 +69,7 @@ class HookContext:
     component_count: int
     epsilon: float  # contact distance, fraction of the bounding-box diagonal
     as_layer: bool  # the stage is a layer over the USD model (usdrig.usd.layer)
+    options: str = ""  # the run's options as compact JSON (usdrig.api.Options.record)
 
 
 def discover(group: str) -> tuple[metadata.EntryPoint, ...]:
@@ -168,8 +169,10 @@ def provenance(stage: Usd.Stage, context: HookContext) -> None:
 
     The stage builders record what they know (the model file the reader saw,
     the rig's settings); this hook records the run as the caller described it
-    (``model`` and ``motion`` as given to :func:`usdrig.api.rig`) on the default
-    prim, so a stage that went through the API says how it was asked for.
+    (``model`` and ``motion`` as given to :func:`usdrig.api.rig`, and its
+    options) on the default prim, so a stage that went through the API says
+    how it was asked for, and a re-run (``usdrig batch``) can tell whether it
+    would make the same stage.
     """
     from usdrig.core.version import __version__
     from usdrig.usd import schema
@@ -187,5 +190,6 @@ def provenance(stage: Usd.Stage, context: HookContext) -> None:
             component_mode=context.components,
             component_count=context.component_count,
             contact_epsilon=context.epsilon,
+            options=context.options,
         ),
     )

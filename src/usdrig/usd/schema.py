@@ -8,7 +8,9 @@ by hand: the usd-core wheel has no ``usdGenSchema``):
     ``uniform string usdrig:version``, ``uniform string usdrig:sourceModel``,
     ``uniform string usdrig:sourceMotion``, ``uniform token usdrig:componentMode``
     (``islands`` or ``prims``), ``uniform int usdrig:componentCount``,
-    ``uniform double usdrig:contactEpsilon``.
+    ``uniform double usdrig:contactEpsilon``, ``uniform string usdrig:options``
+    (the run's options as compact JSON, so that a re-run can tell whether an
+    output was made as it would make it now).
 ``UsdrigSkeletonMappingAPI``, on a Skeleton only
     ``uniform token[] usdrig:sourceJoints``: parallel to ``joints``, the source
     joint that drives each joint ("" where none does).
@@ -68,6 +70,7 @@ __all__ = [
     "prim_definition",
     "provenance_of_motion",
     "provenance_of_rig",
+    "read_file_provenance",
     "read_provenance",
     "register",
     "source_path",
@@ -83,6 +86,7 @@ SOURCE_MOTION = "usdrig:sourceMotion"
 COMPONENT_MODE = "usdrig:componentMode"
 COMPONENT_COUNT = "usdrig:componentCount"
 CONTACT_EPSILON = "usdrig:contactEpsilon"
+OPTIONS = "usdrig:options"
 SOURCE_JOINTS = "usdrig:sourceJoints"
 
 # Every property of each schema: name -> Sdf value type name. All are uniform
@@ -93,6 +97,7 @@ PROPERTIES: dict[str, dict[str, str]] = {
         COMPONENT_COUNT: "int",
         COMPONENT_MODE: "token",
         CONTACT_EPSILON: "double",
+        OPTIONS: "string",
         SOURCE_MODEL: "string",
         SOURCE_MOTION: "string",
         VERSION: "string",
@@ -186,6 +191,7 @@ class Provenance:
     component_mode: str = ""  # "islands" or "prims"
     component_count: int | None = None
     contact_epsilon: float | None = None
+    options: str = ""  # the run's options, compact JSON with sorted keys (usdrig.api.Options)
 
     def values(self) -> dict[str, object]:
         """The attributes to author: property name -> value, in name order."""
@@ -193,6 +199,7 @@ class Provenance:
             COMPONENT_COUNT: self.component_count,
             COMPONENT_MODE: self.component_mode,
             CONTACT_EPSILON: self.contact_epsilon,
+            OPTIONS: self.options,
             SOURCE_MODEL: self.source_model,
             SOURCE_MOTION: self.source_motion,
             VERSION: self.version,
@@ -313,4 +320,43 @@ def read_provenance(prim: Usd.Prim) -> Provenance | None:
         component_mode=str(get(COMPONENT_MODE) or ""),
         component_count=None if count is None else int(count),
         contact_epsilon=None if eps is None else float(eps),
+        options=str(get(OPTIONS) or ""),
+    )
+
+
+def read_file_provenance(path: str | os.PathLike[str]) -> Provenance | None:
+    """The provenance on the default prim of the layer file at *path*, read through Sdf.
+
+    No stage is composed (nothing the layer references is opened), so this is
+    cheap enough to run on every output of a library. None when the file
+    cannot be opened as a layer, has no default prim, or carries no
+    ``UsdrigProvenanceAPI``.
+    """
+    from pxr import Sdf, Tf
+
+    try:
+        layer = Sdf.Layer.OpenAsAnonymous(os.fspath(path))
+    except Tf.ErrorException:
+        return None
+    if layer is None or not layer.defaultPrim:
+        return None
+    spec = layer.GetPrimAtPath(Sdf.Path.absoluteRootPath.AppendChild(layer.defaultPrim))
+    if spec is None or not spec.HasInfo("apiSchemas"):
+        return None
+    if PROVENANCE_API not in spec.GetInfo("apiSchemas").GetAddedOrExplicitItems():
+        return None
+
+    def get(name: str) -> object:
+        attr = spec.attributes.get(name)
+        return attr.default if attr is not None and attr.HasDefaultValue() else None
+
+    count, eps = get(COMPONENT_COUNT), get(CONTACT_EPSILON)
+    return Provenance(
+        version=str(get(VERSION) or ""),
+        source_model=str(get(SOURCE_MODEL) or ""),
+        source_motion=str(get(SOURCE_MOTION) or ""),
+        component_mode=str(get(COMPONENT_MODE) or ""),
+        component_count=None if count is None else int(count),
+        contact_epsilon=None if eps is None else float(eps),
+        options=str(get(OPTIONS) or ""),
     )
