@@ -1,8 +1,8 @@
 """The ``usdrig`` command line.
 
-Subcommands: ``inspect``, ``rig``, ``check``, ``motion``, ``preview``, ``demo``. The bare form
-``usdrig IN MOTION OUT`` is the main job (rig a model and retarget a clip onto
-it). Errors a user can act on print one line and exit 2 (bad input) or 1; an
+Subcommands: ``inspect``, ``rig``, ``check``, ``motion``, ``preview``, ``batch``,
+``demo``. The bare form ``usdrig IN MOTION OUT`` is the main job (rig a model and
+retarget a clip onto it). Errors a user can act on print one line and exit 2 (bad input) or 1; an
 unexpected failure prints one line asking for a report (``--debug`` or
 ``USDRIG_DEBUG=1`` shows the traceback).
 """
@@ -19,7 +19,7 @@ from collections.abc import Sequence
 from usdrig.core.version import __version__
 from usdrig.errors import UsdrigError
 
-SUBCOMMANDS = ("inspect", "rig", "motion", "check", "preview", "demo")
+SUBCOMMANDS = ("inspect", "rig", "motion", "check", "preview", "batch", "demo")
 
 MAIN_EPILOG = """\
 the main job:
@@ -32,6 +32,7 @@ commands:
   motion IN.bvh OUT.usda convert a BVH clip to a UsdSkel Skeleton + SkelAnimation
   check STAGE...         validate USD stages (OpenUSD's validators and usdrig's UsdSkel rules)
   preview STAGE OUT.png  contact sheet: the stage posed at frames over its time range
+  batch MODEL... --out DIR  a library at once: every model times every --motion clip
   demo OUT.usda          the main job on a procedural robot and walk (inputs beside OUT)
 
 examples:
@@ -42,6 +43,7 @@ examples:
   usdrig motion walk.bvh walk.usda --meters-per-unit 1
   usdrig check walk.usda robot_rig.usda --strict
   usdrig preview robot_walk.usda robot_walk.png --skeleton
+  usdrig batch 'library/**/*.glb' --motion walk.bvh kick.bvh --out rigged/
 
 Run 'usdrig COMMAND --help' for a command's options.
 """
@@ -294,6 +296,98 @@ def _parser_demo(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress output")
 
 
+def _parser_batch(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "batch",
+        help="a library at once: every model times every clip, in parallel, resumable",
+        description="Run the main job for every MODEL times every --motion clip (or "
+        "'usdrig rig' for every MODEL without --motion), in parallel: by default on a "
+        "local pool of --jobs worker processes, with --scheduler on a Dask distributed "
+        "cluster. Outputs go to DIR as MODEL__CLIP.usdc (MODEL.usdc without clips), with "
+        "DIR/report.csv and DIR/report.json: one row per task (status ok, skipped, refused, "
+        "failed or timed out, the error, counts, warnings, seconds, peak memory). A task "
+        "whose output is newer than its inputs and was made with the same options and "
+        "usdrig version is skipped (--force runs it). Exit 0 if every task succeeded, 1 if "
+        "any did not, 2 for bad arguments.",
+        epilog="examples:\n"
+        "  usdrig batch 'library/**/*.glb' --motion walk.bvh kick.bvh --out rigged/\n"
+        "  usdrig batch --list models.txt --out rigs/ --jobs 8 --timeout 600\n"
+        "  usdrig batch 'library/*.glb' --motion walk.bvh --out rigged/ "
+        "--scheduler tcp://farm:8786\n"
+        "Quote patterns so that usdrig expands them ('**' recurses). A cluster's workers "
+        "need usdrig (pip install 'usdrig[cluster]') and the same paths as this machine.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "models",
+        nargs="*",
+        metavar="MODEL",
+        help="model files or glob patterns (.gltf, .glb, .usd, .usda, .usdc, .usdz)",
+    )
+    p.add_argument(
+        "--list",
+        dest="model_list",
+        default=None,
+        metavar="FILE",
+        help="a file of more model paths or patterns, one a line (# comments); relative "
+        "lines are relative to its folder",
+    )
+    p.add_argument(
+        "--motion",
+        nargs="+",
+        action="extend",
+        default=[],
+        metavar="CLIP",
+        help="BVH clips (or patterns): every model is animated with each; without it, "
+        "the models are rigged alone",
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="the output folder")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument(
+        "--jobs",
+        type=_positive_int,
+        default=None,
+        metavar="N",
+        help="local worker processes (default: every core)",
+    )
+    where.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run on a Dask distributed cluster instead (tcp://HOST:PORT)",
+    )
+    p.add_argument(
+        "--timeout",
+        type=_positive_float,
+        default=None,
+        metavar="SECONDS",
+        help="a task running longer is killed and reported as timed out (default: no limit)",
+    )
+    p.add_argument("--force", action="store_true", help="run every task, even up to date")
+    p.add_argument(
+        "--format",
+        choices=("usdc", "usda"),
+        default="usdc",
+        help="output format (default usdc, binary)",
+    )
+    _add_components(p)
+    _add_epsilon(p)
+    _add_motion_options(p)
+    p.add_argument(
+        "--quiet", action="store_true", help="no progress output (the report is still written)"
+    )
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1: {text!r}")
+    return v
+
+
 def _positive_float(text: str) -> float:
     try:
         v = float(text)
@@ -322,6 +416,7 @@ def build_parser() -> argparse.ArgumentParser:
     _parser_motion(sub)
     _parser_check(sub)
     _parser_preview(sub)
+    _parser_batch(sub)
     _parser_demo(sub)
     return parser
 
@@ -494,6 +589,19 @@ def main_job_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--mapping-out", metavar="MAP.json", default=None, help="write the mapping used as JSON"
     )
+    _add_motion_options(p)
+    p.add_argument(
+        "--preview",
+        default=None,
+        metavar="OUT.png",
+        help="also draw the result as a contact sheet (8 frames, front and side views)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.add_argument("--debug", action="store_true", help="show a traceback on unexpected errors")
+    return p
+
+
+def _add_motion_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--root-motion",
         choices=("full", "in-place", "none"),
@@ -514,15 +622,6 @@ def main_job_parser() -> argparse.ArgumentParser:
         help="geometry: a joint turns only as far as its parts stay attached to its "
         "parent's (default); none: every joint turns as the clip says",
     )
-    p.add_argument(
-        "--preview",
-        default=None,
-        metavar="OUT.png",
-        help="also draw the result as a contact sheet (8 frames, front and side views)",
-    )
-    p.add_argument("--quiet", action="store_true", help="no progress output")
-    p.add_argument("--debug", action="store_true", help="show a traceback on unexpected errors")
-    return p
 
 
 def run_main_job(args: argparse.Namespace, con: Console) -> int:
@@ -612,7 +711,43 @@ def cmd_preview(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_batch(args: argparse.Namespace) -> int:
+    from usdrig.api import Options, batch
+    from usdrig.batch.engine import Progress
+    from usdrig.batch.report import counts
+
+    show = None if args.quiet else Progress(sys.stderr)
+    rows = batch(
+        args.models,
+        args.motion,
+        args.out,
+        model_list=args.model_list,
+        options=Options(
+            components=args.components,
+            epsilon=args.epsilon,
+            motion_up_axis=args.motion_up_axis,
+            root_motion=args.root_motion,
+            joint_limits=args.joint_limits,
+        ),
+        jobs=args.jobs,
+        scheduler=args.scheduler,
+        timeout=args.timeout,
+        force=args.force,
+        fmt=args.format,
+        progress=show,
+        started=None if show is None else show.started,
+    )
+    n = counts(rows)
+    bad = len(rows) - n["ok"] - n["skipped"]
+    if not args.quiet:
+        tally = ", ".join(f"{v} {k}" for k, v in n.items() if v)
+        report = os.path.join(args.out, "report.csv")
+        print(f"usdrig batch: {len(rows)} tasks: {tally}; report {report}", file=sys.stderr)
+    return 1 if bad else 0
+
+
 COMMANDS = {
+    "batch": cmd_batch,
     "inspect": cmd_inspect,
     "preview": cmd_preview,
     "rig": cmd_rig,

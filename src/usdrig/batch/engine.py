@@ -68,9 +68,7 @@ class LocalPool:
     def run(
         self, tasks: Sequence[Task], work: Callable[[Task], dict], timeout: float | None
     ) -> Iterator[tuple[Task, Row]]:
-        ex = cf.ThreadPoolExecutor(
-            max_workers=max(1, min(self.jobs, len(tasks))), thread_name_prefix="usdrig-batch"
-        )
+        ex = cf.ThreadPoolExecutor(max_workers=max(1, self.jobs), thread_name_prefix="usdrig-batch")
         futures = {ex.submit(run_isolated, work, t, timeout): t for t in tasks}
         try:
             for f in cf.as_completed(futures):
@@ -203,7 +201,11 @@ def run_batch(
         else:
             todo.append(t)
     pool = (
-        (DaskPool(scheduler) if scheduler is not None else LocalPool(jobs or default_jobs()))
+        (
+            DaskPool(scheduler)
+            if scheduler is not None
+            else LocalPool(min(jobs or default_jobs(), len(todo)))
+        )
         if todo
         else None
     )
