@@ -35,6 +35,8 @@ from usdrig.errors import InputError
 __all__ = ["Progress", "default_jobs", "run_batch"]
 
 ProgressFn = Callable[[Row, int, int], None]
+# How long to keep trying to reach a Dask scheduler before calling the address bad.
+CONNECT_TIMEOUT = "10s"
 
 
 def default_jobs() -> int:
@@ -112,7 +114,9 @@ class DaskPool:
                     f"a Dask scheduler is an address such as tcp://HOST:8786, not {address!r}"
                 )
             try:
-                self.client = distributed.Client(address, timeout="10s", set_as_default=False)
+                self.client = distributed.Client(
+                    address, timeout=CONNECT_TIMEOUT, set_as_default=False
+                )
             except (OSError, TimeoutError, ValueError) as exc:
                 why = " ".join(str(exc).split())
                 raise InputError(
