@@ -263,37 +263,53 @@ def test_up_to_date_checks_version_options_and_sources(library: Path) -> None:
     assert not up_to_date(task, __version__)
 
 
-def _open_by(pid: int, path: Path) -> bool:
-    try:
-        fds = os.listdir(f"/proc/{pid}/fd")
-    except OSError:
-        return False
-    for fd in fds:
-        with contextlib.suppress(OSError):
-            if os.readlink(f"/proc/{pid}/fd/{fd}") == str(path):
-                return True
-    return False
+def _readers_of(path: Path) -> list[int]:
+    """The processes (of this user) that have *path* open."""
+    found = []
+    for pid in (int(p) for p in os.listdir("/proc") if p.isdigit()):
+        try:
+            fds = os.listdir(f"/proc/{pid}/fd")
+        except OSError:
+            continue
+        for fd in fds:
+            with contextlib.suppress(OSError):
+                if os.readlink(f"/proc/{pid}/fd/{fd}") == str(path):
+                    found.append(pid)
+                    break
+    return found
 
 
-@POSIX_ONLY
-@pytest.mark.skipif(not Path("/proc/self/fd").is_dir(), reason="needs /proc to find the worker")
-def test_refused_hanging_and_killed_tasks_are_rows_and_the_rest_finishes(library: Path) -> None:
-    hang, victim = library / "hang.glb", library / "victim.glb"
-    os.mkfifo(hang)  # nobody writes: reading it blocks forever
-    os.mkfifo(victim)  # the test opens it, then kills the worker reading it
+def kill_its_reader(victim: Path) -> threading.Thread:
+    """Open the named pipe *victim* for writing, then SIGKILL the worker that opened it."""
 
-    def kill_the_victims_worker() -> None:
+    def kill() -> None:
         with open(victim, "wb"):  # returns once a worker has opened it for reading
             deadline = time.monotonic() + 60
             while time.monotonic() < deadline:
-                pids = [p for p in runner_pids() if _open_by(p, victim.resolve())]
+                pids = [p for p in _readers_of(victim.resolve()) if p != os.getpid()]
                 if pids:
                     os.kill(pids[0], signal.SIGKILL)
                     return
                 time.sleep(0.05)
 
-    killer = threading.Thread(target=kill_the_victims_worker, daemon=True)
+    killer = threading.Thread(target=kill, daemon=True)
     killer.start()
+    return killer
+
+
+NEEDS_PROC = pytest.mark.skipif(
+    not Path("/proc/self/fd").is_dir(), reason="needs /proc to find the worker"
+)
+
+
+@POSIX_ONLY
+@NEEDS_PROC
+def test_refused_hanging_and_killed_tasks_are_rows_and_the_rest_finishes(library: Path) -> None:
+    hang, victim = library / "hang.glb", library / "victim.glb"
+    os.mkfifo(hang)  # nobody writes: reading it blocks forever
+    os.mkfifo(victim)  # the test opens it, then kills the worker reading it
+
+    killer = kill_its_reader(victim)
     models = ["lib/victim.glb", "lib/hang.glb", "lib/robot.glb", "lib/bad.glb"]
     t0 = time.monotonic()
     code, _, err = run_cli("batch", *models, "--out", "out", "--jobs", "2", "--timeout", "8")
@@ -362,6 +378,11 @@ def test_api_arguments_are_checked_before_any_work(library: Path) -> None:
     assert not Path("o2").exists()
 
 
+def test_one_path_is_one_model_not_its_characters(library: Path) -> None:
+    rows = api.batch("lib/robot.glb", "lib/walk.bvh", "out", jobs=1)
+    assert [(r.model, r.clip, r.status) for r in rows] == [("lib/robot.glb", "lib/walk.bvh", "ok")]
+
+
 def test_a_list_file_feeds_the_batch(library: Path) -> None:
     Path("models.txt").write_text("# robots\nlib/robot.glb\nlib/robot2.glb\n")
     code, _, _ = run_cli("batch", "--list", "models.txt", "--out", "out", "--quiet")
@@ -383,19 +404,26 @@ def test_unreachable_scheduler_is_a_bad_argument(library: Path, monkeypatch) -> 
 
 
 @POSIX_ONLY
+@NEEDS_PROC
 def test_local_cluster_gives_the_local_pools_rows_and_bytes(library: Path) -> None:
     os.mkfifo(library / "hang.glb")
-    models = ["lib/robot.glb", "lib/bad.glb", "lib/hang.glb"]
+    os.mkfifo(library / "victim.glb")
+    models = ["lib/robot.glb", "lib/bad.glb", "lib/hang.glb", "lib/victim.glb"]
+    killer = kill_its_reader(library / "victim.glb")
     local = api.batch(models, ["lib/walk.bvh"], "local", jobs=2, timeout=6)
+    killer.join(10)
     with local_cluster() as cluster:
+        killer = kill_its_reader(library / "victim.glb")
         code, _, err = run_cli(
             "batch", *models, "--motion", "lib/walk.bvh", "--out", "dask", "--timeout", "6",
             "--scheduler", cluster.scheduler_address,
         )  # fmt: skip
         assert code == 1, err
         assert f"on Dask scheduler {cluster.scheduler_address} (2 workers, 2 threads)" in err
+    killer.join(10)
     on_dask = json.loads(Path("dask/report.json").read_text())["rows"]
-    assert [r["status"] for r in on_dask] == ["ok", "refused", "timed out"]
+    assert [r["status"] for r in on_dask] == ["ok", "refused", "timed out", "failed"]
+    assert "killed by SIGKILL" in on_dask[3]["error"]
     assert comparable(local) == [
         {k: v for k, v in r.items() if k not in MEASURED} | {"warnings": tuple(r["warnings"])}
         for r in on_dask

@@ -511,6 +511,10 @@ def batch(
         )
     if timeout is not None and not (timeout > 0):
         raise InputError(f"timeout must be a positive number of seconds, got {timeout!r}")
+    if isinstance(models, (str, os.PathLike)):  # one path or pattern, not its characters
+        models = [models]
+    if isinstance(motions, (str, os.PathLike)):
+        motions = [motions]
     patterns = [*models]
     if model_list is not None:
         patterns.extend(read_list(model_list))

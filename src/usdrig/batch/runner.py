@@ -21,6 +21,10 @@ second), so a task costs its own work plus a pickle round trip. Messages on
 its stdin and stdout are pickles, each after an 8-byte length; the runner
 sends its own stdout to stderr so that nothing else reaches the channel.
 
+Runners run side by side, so each gets ``OMP_NUM_THREADS``,
+``OPENBLAS_NUM_THREADS`` and ``MKL_NUM_THREADS`` of 1 unless the environment
+sets them (Dask's nanny does the same for its workers).
+
 Peak memory: on Linux the runner resets its resident high-water mark
 (``/proc/self/clear_refs``) before each task and reads ``VmHWM`` after it;
 elsewhere it reports ``ru_maxrss``, the process's peak so far.
@@ -55,6 +59,9 @@ _HEADER = struct.Struct("<Q")
 # How long a fresh runner may take to start and import the work's module.
 STARTUP_SECONDS = 300.0
 _READY = "ready"
+# Runners work side by side, one a core: numerical libraries get one thread each
+# instead of a pool per core in every runner.
+ONE_THREAD = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 def _send(stream: IO[bytes], obj: object) -> None:
@@ -192,6 +199,8 @@ class Runner:
         env = dict(os.environ)
         root = _package_root()
         env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
+        for name in ONE_THREAD:  # as Dask's nanny does for its workers, unless set already
+            env.setdefault(name, "1")
         self._log = tempfile.TemporaryFile()
         self._answers = queue.Queue()
         self.proc = subprocess.Popen(
