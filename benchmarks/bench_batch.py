@@ -32,6 +32,7 @@ import argparse
 import json
 import os
 import platform
+import resource
 import statistics
 import subprocess
 import sys
@@ -107,15 +108,19 @@ def bench_speedup(models: list[str], clips: list[str], rounds: int, out: Path) -
         for jobs in (1, 2):
             cmd = [sys.executable, "-m", "usdrig", "batch", *models, "--motion", *clips]
             cmd += ["--out", str(out / f"jobs{jobs}"), "--jobs", str(jobs), "--force", "--quiet"]
+            c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
             t0 = time.perf_counter()
             run = subprocess.run(cmd, capture_output=True, text=True, check=False)
             times[jobs].append(time.perf_counter() - t0)
+            c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu = (c1.ru_utime - c0.ru_utime) + (c1.ru_stime - c0.ru_stime)
             doc = json.loads((out / f"jobs{jobs}" / "report.json").read_text())
             statuses[jobs] = doc["counts"]
             task_s = sum(row["seconds"] for row in doc["rows"])
             print(
                 f"  round {r + 1}, --jobs {jobs}: {times[jobs][-1]:.1f} s wall, "
-                f"{task_s:.1f} s in tasks, exit {run.returncode}, "
+                f"{task_s:.1f} s in tasks, {cpu:.1f} s CPU "
+                f"({cpu / times[jobs][-1]:.2f} cores busy on average), exit {run.returncode}, "
                 f"{ {k: v for k, v in doc['counts'].items() if v} }",
                 flush=True,
             )

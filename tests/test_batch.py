@@ -401,6 +401,7 @@ def test_unreachable_scheduler_is_a_bad_argument(library: Path, monkeypatch) -> 
     )
     assert code == 2
     assert "cannot reach the Dask scheduler" in err and err.count("\n") == 1
+    assert not Path("o2").exists()
 
 
 @POSIX_ONLY

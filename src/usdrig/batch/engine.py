@@ -30,7 +30,7 @@ from typing import IO
 from usdrig.batch.report import previous_rows, write_report
 from usdrig.batch.runner import close_orphans, close_runners, run_isolated
 from usdrig.batch.tasks import SUCCESS, Row, Task, up_to_date
-from usdrig.errors import InputError
+from usdrig.errors import InputError, OutputError
 
 __all__ = ["Progress", "default_jobs", "run_batch"]
 
@@ -195,7 +195,6 @@ def run_batch(
     started : callable, optional
         ``started(to_run, total, where)`` once the up-to-date check is done.
     """
-    os.makedirs(out_dir, exist_ok=True)
     previous = previous_rows(out_dir)
     rows: list[Row | None] = [None] * len(tasks)
     todo: list[Task] = []
@@ -213,6 +212,14 @@ def run_batch(
         if todo
         else None
     )
+    try:  # after the pool: an unreachable scheduler leaves nothing behind
+        os.makedirs(out_dir, exist_ok=True)
+    except OSError as exc:
+        if pool is not None:
+            pool.close()
+        raise OutputError(
+            f"cannot create the output folder: {exc.strerror}", file=out_dir
+        ) from None
     try:
         if started is not None:
             started(len(todo), len(tasks), pool.describe() if pool is not None else "")
