@@ -232,8 +232,8 @@ def test_second_run_skips_and_touching_an_input_reruns_only_its_tasks(library: P
     assert comparable([replace(r, status="ok") for r in again]) == comparable(first)
     assert json.loads(Path("out/report.json").read_text())["counts"]["skipped"] == 2
 
-    future = time.time() + 5
-    os.utime("lib/robot2.glb", (future, future))
+    time.sleep(0.05)  # past the timestamp granularity of the file system
+    os.utime("lib/robot2.glb")  # touched now: newer than its output
     third = api.batch(models, ["lib/walk.bvh"], "out", jobs=2)
     assert [r.status for r in third] == ["skipped", "ok"]
     assert Path("out/robot__walk.usdc").stat().st_mtime_ns == made["robot__walk.usdc"]
