@@ -101,6 +101,25 @@ def loadavg() -> str:
         return "load average unknown"
 
 
+_BURN = (
+    "import time\n"
+    "t0 = time.time()\n"
+    "while time.time() - t0 < {s}: pass\n"
+    "print(time.process_time())\n"
+)
+
+
+def cores_available(seconds: float = 5.0) -> float:
+    """Cores two busy Python loops get together (2.0 on two idle cores): the machine's share."""
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", _BURN.format(s=seconds)], stdout=subprocess.PIPE, text=True
+        )
+        for _ in range(2)
+    ]
+    return sum(float(p.communicate()[0]) for p in procs) / seconds
+
+
 def bench_speedup(models: list[str], clips: list[str], rounds: int, out: Path) -> dict:
     times: dict[int, list[float]] = {1: [], 2: []}
     statuses: dict[int, dict[str, int]] = {}
@@ -186,7 +205,9 @@ def main() -> int:
                 f"speed-up: {len(models)} multi-part models x {len(clips)} clips = "
                 f"{len(models) * len(clips)} tasks, usdrig batch --jobs 1 vs --jobs 2"
             )
+            print(f"  two busy loops get {cores_available():.2f} cores together (baseline)")
             res = bench_speedup(models, clips, args.rounds, out)
+            print(f"  two busy loops get {cores_available():.2f} cores together (baseline)")
             t1, t2 = res["times"][1], res["times"][2]
             ratio = statistics.median(t1) / statistics.median(t2)
             pairs = [a / b for a, b in zip(t1, t2, strict=True)]
