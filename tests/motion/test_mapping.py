@@ -456,33 +456,3 @@ def test_a_root_part_off_the_mirror_plane_stays_the_hips() -> None:
     assert dict(zip(rig.names, m.source_names, strict=True))["root"] == "hips"
     for b in m.branches:  # on every branch, the right leg's too
         assert clip.names[dict(b.pairs)[0]] == "hips", (b.rig_leaf, b.pairs)
-
-
-def test_limbs_folded_into_the_low_root_contest_by_where_they_leave_the_trunk() -> None:
-    """The KayKit Knight: its low-resolution tree folds arms and helmet plates into
-    its root, so its branches are grouped by the clip limb they chose. The arm that
-    leaves the trunk lowest keeps the clip's arm; the plates on the helmet, cheaper
-    per node against the clip, follow the helmet."""
-    clip = biped(arm_joints=2)
-    clip = replace(clip, tips=clip.positions.copy(), grounded=clip.positions[:, 1] < 0.06)
-    names = ["body", "helmet", "head", "plateL", "plateR", "armL", "swordL", "armR", "swordR"]
-    names += ["legL", "legR"]
-    parents = np.array([-1, 0, 1, 1, 1, 0, 5, 0, 7, 0, 0])
-    pos = [[0, 0.4, 0], [0, 0.6, 0], [0, 0.85, 0], [0.2, 0.78, 0], [-0.2, 0.78, 0]]
-    pos += [[0.15, 0.5, 0], [0.3, 0.3, 0.3], [-0.15, 0.5, 0], [-0.3, 0.3, 0.3]]
-    pos += [[0.1, 0.25, 0], [-0.1, 0.25, 0]]
-    pos = np.array(pos, float)
-    tips = pos.copy()
-    tips[2, 1] = 1.0
-    tips[[3, 4], 0] = [0.45, -0.45]
-    tips[[6, 8]] = [[0.35, 0.2, 0.6], [-0.35, 0.2, 0.6]]
-    tips[[9, 10], 1] = 0.0
-    n = len(names)
-    rig = MapTree(tuple(names), parents, pos, np.full(n, 1 / n), tips)
-    rig = replace(rig, grounded=tips[:, 1] < 0.06)
-    folded = np.zeros(n, np.int64)
-    m = map_skeletons(rig, folded, np.array([-1]), [np.array([i]) for i in range(n)], clip)
-    got = dict(zip(rig.names, m.source_names, strict=True))
-    for s in ("L", "R"):
-        assert got[f"arm{s}"].startswith("arm") and got[f"arm{s}"].endswith(s), got
-        assert got[f"plate{s}"] == "", got

@@ -331,16 +331,11 @@ def map_skeletons(
         first = int(r_limb[int(r_br[i][-1])])
         return float(rig.positions[first, 1]) if first >= 0 else np.inf
 
-    # Branches grouped by the clip branch they chose are different rig limbs on
-    # one clip limb: as in the contest below, the one that leaves the trunk
-    # lowest keeps it (the KayKit Knight's sword arm, not the plates on its
-    # helmet, which had the lower cost per node against the Bandai kick).
     kept = np.zeros(len(r_br), bool)
     for limb in sorted(set(limb_of)):
         members = [i for i in range(len(r_br)) if limb_of[i] == limb and best[i][1] >= 0]
         if members:
-            by_clip = limb >= len(low_br) and grounds_known
-            kept[min(members, key=lambda i: (attach_y(i), rank(i)) if by_clip else rank(i))] = True
+            kept[min(members, key=rank)] = True
 
     # Ours: a limb attached above the middle of the trunk's top joint (a toy's
     # ears, antennae or horns on its head) has no counterpart among a clip's
