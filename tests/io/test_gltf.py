@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from usdrig import errors as usdrig_errors
 from usdrig.errors import GltfError
 from usdrig.io import gltf
 from usdrig.io.gltf import read_gltf
@@ -440,12 +441,19 @@ def test_known_required_extensions_are_accepted(tmp_path):
 # -- Draco -----------------------------------------------------------------------------
 
 
-def draco_doc(tmp_path: Path, encoded: bytes, required: bool = True) -> Path:
+def draco_doc(
+    tmp_path: Path,
+    encoded: bytes,
+    required: bool = True,
+    counts: tuple[int, int] = (4, 6),
+    name: str = "draco.glb",
+) -> Path:
+    """A GLB whose one primitive is *encoded*; *counts*: POSITION's and the indices' counts."""
     doc = Doc()
     bv = doc.view(encoded)
     doc.json["accessors"] = [
-        {"componentType": 5126, "count": 4, "type": "VEC3"},
-        {"componentType": 5123, "count": 6, "type": "SCALAR"},
+        {"componentType": 5126, "count": counts[0], "type": "VEC3"},
+        {"componentType": 5125, "count": counts[1], "type": "SCALAR"},
     ]
     ext = {"KHR_draco_mesh_compression": {"bufferView": bv, "attributes": {"POSITION": 0}}}
     doc.node(mesh=doc.mesh({"attributes": {"POSITION": 0}, "indices": 1, "extensions": ext}))
@@ -468,8 +476,161 @@ def test_draco_primitive_is_decoded(tmp_path):
 
 def test_corrupt_draco_data_is_a_gltf_error(tmp_path):
     assert gltf._have_draco()
-    with pytest.raises(GltfError, match=r"Draco decoding failed"):
+    with pytest.raises(GltfError, match=r"not a Draco bitstream \(no 'DRACO' magic\)"):
         read_gltf(draco_doc(tmp_path, b"not draco at all"))
+    # A sound header over a body cut short reaches the decoder, which refuses it.
+    whole = grid_draco(0)
+    with pytest.raises(GltfError, match=r"Draco decoding failed"):
+        read_gltf(draco_doc(tmp_path, whole[:20], counts=(36, 150)))
+
+
+# Draco payloads built in code: a 6 x 6 grid of points, 50 triangles, each method.
+
+
+def grid_mesh() -> tuple[np.ndarray, np.ndarray]:
+    n = 6
+    pts = np.array([[x, y, 0.1 * x * y] for y in range(n) for x in range(n)], np.float32)
+    faces = []
+    for y in range(n - 1):
+        for x in range(n - 1):
+            a = y * n + x
+            faces += [[a, a + 1, a + n + 1], [a, a + n + 1, a + n]]
+    return pts, np.array(faces, np.uint32)
+
+
+def grid_draco(level: int, **kw: object) -> bytes:
+    """compression_level 0 encodes sequentially, 7 with edgebreaker (checked below)."""
+    import DracoPy as dracopy
+
+    pts, faces = grid_mesh()
+    return bytes(dracopy.encode(pts, faces, compression_level=level, **kw))
+
+
+def varint(value: int) -> bytes:
+    out = bytearray()
+    while True:
+        byte, value = value & 0x7F, value >> 7
+        out.append(byte | (0x80 if value else 0))
+        if not value:
+            return bytes(out)
+
+
+def skip_varint(data: bytes, pos: int) -> int:
+    while data[pos] & 0x80:
+        pos += 1
+    return pos + 1
+
+
+def with_counts(payload: bytes, faces: int, points: int) -> bytes:
+    """*payload* (version 2.2, no metadata) with its connectivity header's counts replaced."""
+    assert payload[:5] == b"DRACO" and payload[5:7] == b"\x02\x02" and payload[9:11] == b"\0\0"
+    if payload[8] == 0:  # sequential: varUI32 num_faces, varUI32 num_points
+        rest = skip_varint(payload, skip_varint(payload, 11))
+        return payload[:11] + varint(faces) + varint(points) + payload[rest:]
+    # edgebreaker: UI8 decoder type, varUI32 num_encoded_vertices, varUI32 num_faces
+    rest = skip_varint(payload, skip_varint(payload, 12))
+    return payload[:12] + varint(points) + varint(faces) + payload[rest:]
+
+
+@pytest.mark.parametrize(("level", "method"), [(0, "sequential"), (7, "edgebreaker")])
+def test_draco_header_counts_are_read(level, method):
+    from usdrig.io.draco import parse_header
+
+    for metadata in (False, True):  # the metadata section is stepped over
+        head = parse_header(grid_draco(level, create_metadata=metadata))
+        assert (head.version, head.method, head.faces, head.points) == ((2, 2), method, 50, 36)
+    head = parse_header(with_counts(grid_draco(level), 10**9, 2**32 - 1))
+    assert (head.faces, head.points) == (10**9, 2**32 - 1)
+
+
+@pytest.mark.parametrize("level", [0, 7])
+def test_valid_draco_payloads_decode_as_the_decoder_gives_them(tmp_path, level):
+    import DracoPy as dracopy
+
+    payload = grid_draco(level)
+    mesh = dracopy.decode(payload)
+    want_points = np.asarray(mesh.points, np.float64).reshape(-1, 3)
+    want_faces = np.asarray(mesh.faces, np.int64).reshape(-1, 3)
+    scene = read_gltf(draco_doc(tmp_path, payload, counts=(len(want_points), 150)))
+    assert np.array_equal(scene.points, want_points)
+    assert np.array_equal(scene.triangles, want_faces)
+    assert scene.triangles.shape == (50, 3) and not scene.warnings
+
+
+@pytest.mark.parametrize("level", [0, 7])
+@pytest.mark.parametrize(
+    ("faces", "points", "message"),
+    [
+        (2**32 - 1, 36, r"4294967295 Draco faces, over the limit of 20000000"),
+        (10**9, 36, r"1000000000 Draco faces, over the limit of 20000000"),
+        (50, 2**32 - 1, r"4294967295 Draco points, over the limit of 60000000"),
+        (51, 36, r"declares 51 faces need 153 indices, more than accessors\[1\] \(indices\)"),
+        (50, 37, r"declares 37 points, more than accessors\[0\] \(POSITION\) declares \(36\)"),
+    ],
+)
+def test_huge_draco_counts_are_refused_before_decoding(
+    tmp_path, monkeypatch, level, faces, points, message
+):
+    import DracoPy as dracopy
+
+    def never(*_args: object) -> None:
+        raise AssertionError("the decoder was called")
+
+    monkeypatch.setattr(dracopy, "decode", never)
+    path = draco_doc(tmp_path, with_counts(grid_draco(level), faces, points), counts=(36, 150))
+    with pytest.raises(usdrig_errors.InputError, match=message) as err:
+        read_gltf(path)
+    line = err.value.one_line()
+    assert "\n" not in line and "meshes[0].primitives[0].extensions" in line
+
+
+@pytest.mark.parametrize("level", [0, 7])
+def test_huge_draco_counts_through_the_command_line(tmp_path, capsys, level):
+    from usdrig.cli import main
+
+    path = draco_doc(tmp_path, with_counts(grid_draco(level), 2**32 - 1, 2**32 - 1))
+    assert main(["inspect", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert "4294967295 Draco faces, over the limit of 20000000" in err
+    # The limits are the read options': a lower --max-triangles refuses the sound payload.
+    sound = draco_doc(tmp_path, grid_draco(level), counts=(36, 150), name="sound.glb")
+    assert main(["inspect", str(sound)]) == 0
+    capsys.readouterr()
+    assert main(["inspect", str(sound), "--max-triangles", "49"]) == 2
+    assert "50 Draco faces, over the limit of 49" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda b: b[:5] + b"\x03\x00" + b[7:], r"version 3\.0 is not supported"),
+        (lambda b: b[:5] + b"\x01\x03" + b[7:], r"version 1\.3 is not supported"),
+        (lambda b: b[:7] + b"\x00" + b[8:], r"the payload is a point cloud, not a triangular mesh"),
+        (lambda b: b[:7] + b"\x05" + b[8:], r"encoder type 5, not a triangular mesh"),
+        (lambda b: b[:8] + b"\x02" + b[9:], r"unknown Draco encoder method 2"),
+        (lambda b: b[:9] + b"\x01\x00" + b[11:], r"unknown Draco header flags 0x0001"),
+        (lambda b: b[:11] + b"\x07" + b[12:], r"unknown edgebreaker decoder type 7"),
+        (lambda b: b[:13], r"the payload ends inside its header \(num_faces at byte 13"),
+        (lambda b: b[:12] + b"\xff" * 8, r"is a varint longer than 5 bytes"),
+        (lambda b: b[:3], r"not a Draco bitstream"),
+    ],
+)
+def test_unsupported_draco_headers_are_one_line(tmp_path, change, message):
+    path = draco_doc(tmp_path, change(grid_draco(7)), counts=(36, 150))
+    with pytest.raises(GltfError, match=message) as err:
+        read_gltf(path)
+    assert "\n" not in err.value.one_line()
+
+
+def test_draco_metadata_lengths_are_checked():
+    from usdrig.io.draco import DracoHeaderError, parse_header
+
+    payload = grid_draco(7, create_metadata=True)
+    assert payload[9:11] == b"\x00\x80"  # the metadata flag
+    cut = payload[:11] + varint(0) + varint(10**6)  # no attribute metadata, 10**6 entries
+    with pytest.raises(DracoHeaderError, match=r"declares 1000000 entries in fewer bytes"):
+        parse_header(cut)
 
 
 def test_draco_without_dracopy_names_the_extra(tmp_path, monkeypatch):

@@ -55,6 +55,7 @@ from pathlib import Path
 
 import numpy as np
 
+from usdrig.io.draco import DracoHeaderError, parse_header
 from usdrig.io.gltf_document import _INDEX_TYPES, _MESHOPT, _MESHOPT_HINT, _Document
 from usdrig.io.options import DEFAULT_READ, ReadOptions
 from usdrig.io.scene import PrimInfo, Scene
@@ -423,7 +424,9 @@ class _Reader(_Document):
         import DracoPy
 
         ext = self.field(self.extensions(prim, where), _DRACO, f"{where}.extensions", dict)
+        # buffer_view checks the view's range against the buffer's bytes.
         data, _ = self.buffer_view(self.index(ext, "bufferView", ew, "bufferViews"))
+        self.draco_counts_checked(bytes(data), prim, where, ew)
         try:
             mesh = DracoPy.decode(bytes(data))
             points = np.asarray(mesh.points, dtype=np.float64).reshape(-1, 3)
@@ -435,6 +438,52 @@ class _Reader(_Document):
         if faces.size and (faces.min() < 0 or faces.max() >= points.shape[0]):
             raise self.error("decoded face index out of range of the decoded points", ew)
         return points, faces
+
+    def draco_counts_checked(self, data: bytes, prim: dict, where: str, ew: str) -> None:
+        """Refuse a Draco payload whose header declares more than the limits or accessors allow.
+
+        Read from the header alone (:mod:`usdrig.io.draco`), before the C++
+        decoder sizes anything from the counts: faces over ``max_triangles``,
+        points over three per allowed triangle (no mesh has more distinct
+        corners), faces over what the indices accessor declares (three
+        indices each) and points over POSITION's count.
+        """
+        try:
+            head = parse_header(data)
+        except DracoHeaderError as e:
+            raise self.error(str(e), ew) from None
+        opts = self.read_options
+        opts.over("Draco faces", head.faces, "max_triangles", file=self.file, where=ew)
+        if head.points > 3 * opts.max_triangles:
+            raise self.error(
+                f"{head.points} Draco points, over the limit of {3 * opts.max_triangles} "
+                "(3 x --max-triangles)",
+                ew,
+                hint="raise it with --max-triangles N (ReadOptions.max_triangles) "
+                "if the file is trusted",
+            )
+        declared = {"POSITION": head.points}
+        attrs = self.field(prim, "attributes", where, dict)
+        for name, (key, source) in {
+            "POSITION": (attrs, f"{where}.attributes"),
+            "indices": (prim, where),
+        }.items():
+            if name not in key:
+                continue
+            a = self.index(key, name, source, "accessors")
+            count = self.field(self.table("accessors")[a], "count", f"accessors[{a}]", int)
+            wanted = 3 * head.faces if name == "indices" else declared["POSITION"]
+            if wanted > count:
+                what = (
+                    f"{head.faces} faces need {wanted} indices"
+                    if name == "indices"
+                    else f"{head.points} points"
+                )
+                raise self.error(
+                    f"the {head.method} Draco payload declares {what}, more than "
+                    f"accessors[{a}] ({name}) declares ({count})",
+                    ew,
+                )
 
     # -- pass 5: images --------------------------------------------------------------
 
