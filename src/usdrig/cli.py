@@ -629,14 +629,22 @@ def cmd_check(args: argparse.Namespace) -> int:
 def _confined(path: str, args: argparse.Namespace) -> list:
     """With --confine, the stage's layers, each checked to lie inside before it was read.
 
-    The caller holds them while the stage is opened, so that USD finds them
-    open and reads nothing that was not checked (usdrig.io.usd_confine).
+    The two checks the readers make (usdrig.io.usd_confine): every layer and
+    value clip the layers name is checked before it is opened; then the stage
+    is composed from them and every layer it uses, and every clip asset of its
+    prims, is checked before any value is read. The caller holds the returned
+    layers and stage while the file is checked or drawn, so that the stage it
+    opens finds the same layers open and reads nothing that was not checked.
     """
     if not args.confine or not os.path.isfile(path):
         return []
-    from usdrig.io.usd_confine import confined_layers
+    from usdrig.checks.validate import open_stage
+    from usdrig.io.usd_confine import confined_layers, refuse_unconfined_layers
 
-    return confined_layers(path, args.confine)
+    held: list = confined_layers(path, args.confine)
+    stage = open_stage(path)
+    refuse_unconfined_layers(stage, path, args.confine)
+    return [*held, stage]
 
 
 def cmd_demo(args: argparse.Namespace) -> int:

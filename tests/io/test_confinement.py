@@ -215,6 +215,113 @@ def test_confine_through_the_commands(tmp_path: Path, capsys) -> None:
     assert main(["check", str(root), "--confine", str(tmp_path)]) == 0
 
 
+CLIP_LAYER = """#usda 1.0
+def Mesh "Part"
+{
+    point3f[] points.timeSamples = {
+        0: [(0, 0, 0), (1, 0, 0), (0, 1, 0), (3, 0, 0), (4, 0, 0), (3, 1, 0)],
+        1: [(0, 0, 0), (2, 0, 0), (0, 1, 0), (3, 0, 0), (4, 0, 0), (3, 1, 0)]
+    }
+}
+"""
+
+
+def clipped_asset(tmp_path: Path, manifest: bool = True, template: bool = False) -> Path:
+    """asset/root.usda: two triangles whose points come from value clips in lib/."""
+    (tmp_path / "lib").mkdir(exist_ok=True)
+    for name in ("clip.usda", "clip.001.usda", "clip.002.usda"):
+        (tmp_path / "lib" / name).write_text(CLIP_LAYER)
+    (tmp_path / "asset").mkdir(exist_ok=True)
+    if template:
+        clips = (
+            '            string templateAssetPath = "../lib/clip.###.usda"\n'
+            "            double templateStartTime = 1\n"
+            "            double templateEndTime = 2\n"
+            "            double templateStride = 1\n"
+        )
+    else:
+        clips = (
+            "            asset[] assetPaths = [@../lib/clip.usda@]\n"
+            "            double2[] active = [(0, 0)]\n"
+            "            double2[] times = [(0, 0), (1, 1)]\n"
+        )
+    if manifest:
+        clips += "            asset manifestAssetPath = @../lib/clip.usda@\n"
+    root = tmp_path / "asset" / "root.usda"
+    root.write_text(
+        '#usda 1.0\n(\n    defaultPrim = "Part"\n    metersPerUnit = 1\n    upAxis = "Y"\n'
+        "    startTimeCode = 0\n    endTimeCode = 1\n)\n"
+        'def Mesh "Part" (\n    clips = {\n        dictionary default = {\n'
+        f'{clips}            string primPath = "/Part"\n        }}\n    }}\n)\n{{\n'
+        "    int[] faceVertexCounts = [3, 3]\n    int[] faceVertexIndices = [0, 1, 2, 3, 4, 5]\n"
+        "    point3f[] points = [(0, 0, 0), (1, 0, 0), (0, 1, 0),\n"
+        "                        (3, 0, 0), (4, 0, 0), (3, 1, 0)]\n}\n"
+    )
+    return root
+
+
+COMMANDS = ("inspect", "check", "rig", "preview")
+
+
+def _argv(command: str, root: Path, tmp_path: Path, folder: Path) -> list[str]:
+    out = {"rig": ["out.usda"], "preview": ["out.png"]}.get(command, [])
+    return [command, str(root), *[str(tmp_path / o) for o in out], "--confine", str(folder)]
+
+
+@pytest.mark.parametrize(
+    ("manifest", "template", "message"),
+    [
+        (True, False, "value clip @../lib/clip.usda@ resolves to"),  # opened when read
+        (False, False, "value clip @../lib/clip.usda@ resolves to"),  # opened when composed
+        (False, True, "value clip template @../lib/clip.###.usda@ looks in"),
+    ],
+)
+def test_confine_refuses_value_clips_outside(
+    tmp_path: Path, capsys, manifest: bool, template: bool, message: str
+) -> None:
+    """USD opens clip layers itself (no composition arc names them): they are checked first."""
+    root = clipped_asset(tmp_path, manifest, template)
+    for command in COMMANDS:
+        code = main(_argv(command, root, tmp_path, tmp_path / "asset"))
+        err = capsys.readouterr().err
+        assert code == 2, (command, err)
+        assert len(err.strip().splitlines()) == 1 and message in err, (command, err)
+        assert "outside the confining folders" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["asset", "lib"]
+    # Confined to a folder that holds the clips, every command reads them.
+    for command in COMMANDS:
+        assert main(_argv(command, root, tmp_path, tmp_path)) in (0, 1), command
+        assert "outside" not in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_the_second_check_after_the_stage_opens(
+    tmp_path: Path, capsys, monkeypatch, command: str
+) -> None:
+    """A layer or clip the walk did not see is still refused once the stage is composed.
+
+    The walk is made blind (as a resolver that answers differently when
+    composing would make it); the check of the composed stage must catch
+    what it missed, in the readers and in check and preview alike.
+    """
+    from usdrig.io import usd_confine, usd_open
+
+    monkeypatch.setattr(usd_confine, "_clip_assets", lambda layer: [])
+    root = clipped_asset(tmp_path, manifest=True)  # the clip layer is not open after composing
+    assert main(_argv(command, root, tmp_path, tmp_path / "asset")) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1
+    assert "</Part> uses the value clip" in err and "outside the confining folders" in err
+
+    for module in (usd_confine, usd_open):  # the readers' name and the commands'
+        monkeypatch.setattr(module, "confined_layers", lambda path, folders: [])
+    root = usd_asset(tmp_path, "../lib/part.usda")
+    assert main(_argv(command, root, tmp_path, tmp_path / "asset")) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1
+    assert "the stage uses " in err and "part.usda, outside the confining folders" in err
+
+
 def test_confine_on_the_shared_usd_kit(shared_data: Path) -> None:
     kit = shared_data / "meshes" / "usd-mini-car-kit"
     sedan = kit / "assets" / "vehicles" / "sedan" / "asset" / "sedanFullAsset.usda"

@@ -15,11 +15,18 @@ paths), so the stage is opened in two steps:
    folder *before* that layer is opened in turn. A package-relative path
    (``pkg.usdz[inner.usda]``) is checked by its package. An asset that does
    not resolve is not read; USD reports it as a composition error.
+   Value clips are not composition arcs, and USD opens their layers itself:
+   at composition, to generate a manifest when a clip set names none, and
+   otherwise lazily, when a value is first read. So the walk also reads the
+   ``clips`` metadata of every prim spec of every walked layer and checks
+   each clip asset and manifest (anchored to that layer, resolved) and each
+   template's folder, before the stage is composed.
 2. **Compose.** The stage is opened while every walked layer is held open,
    so that USD finds them in its layer registry and reads nothing again. Any
-   layer the composed stage uses that the walk did not see (value clips, a
-   resolver that answers differently at composition time) is then refused
-   too, before the reader looks at any prim.
+   layer the composed stage uses that the walk did not see (a resolver that
+   answers differently at composition time) is then refused too, and so is
+   any clip asset of the composed stage's prims that resolves outside, before
+   the reader looks at any value.
 
 The walk holds the layers it opened; callers keep the returned list alive
 while the stage is opened (``usdrig check --confine`` does so around the
@@ -53,6 +60,38 @@ def _outer(path: str) -> str:
 
 def _refuse(file: str, what: str, folders: Sequence[str]) -> UsdInputError:
     return UsdInputError(what, file=file, hint=_HINT.format(dirs=", ".join(folders)))
+
+
+def _clip_assets(layer: Sdf.Layer) -> list[tuple[str, str, bool]]:
+    """(authored, anchored, is_template) for every clip asset, manifest and template of *layer*.
+
+    A template (``clip.###.usda``) is given by its folder, where USD looks
+    for the files it matches.
+    """
+    found: list[tuple[str, str, bool]] = []
+
+    def visit(path: Sdf.Path) -> None:
+        if not path.IsPrimPath() and not path.IsPrimVariantSelectionPath():
+            return
+        spec = layer.GetPrimAtPath(path)
+        if spec is None or not spec.HasInfo("clips"):
+            return
+        for clip_set in dict(spec.GetInfo("clips")).values():
+            if not isinstance(clip_set, dict):
+                continue
+            authored = [a.path for a in clip_set.get("assetPaths", ())]
+            manifest = clip_set.get("manifestAssetPath")
+            if manifest is not None and manifest.path:
+                authored.append(manifest.path)
+            for asset in authored:
+                found.append((asset, Sdf.ComputeAssetPathRelativeToLayer(layer, asset), False))
+            template = clip_set.get("templateAssetPath")
+            if isinstance(template, str) and template:
+                anchored = Sdf.ComputeAssetPathRelativeToLayer(layer, template)
+                found.append((template, os.path.dirname(anchored) or ".", True))
+
+    layer.Traverse(Sdf.Path.absoluteRootPath, visit)
+    return found
 
 
 def confined_layers(
@@ -99,6 +138,16 @@ def confined_layers(
                     dirs,
                 )
             queue.append(anchored)
+        for asset, anchored, template in _clip_assets(layer):
+            resolved = os.path.abspath(anchored) if template else str(resolver.Resolve(anchored))
+            if resolved and not inside(_outer(resolved), dirs):
+                kind = "value clip template" if template else "value clip"
+                verb = "looks in" if template else "resolves to"
+                raise _refuse(
+                    layer.realPath or layer.identifier,
+                    f"{kind} @{asset}@ {verb} {resolved}, outside the confining folders",
+                    dirs,
+                )
     return held
 
 
@@ -114,3 +163,20 @@ def refuse_unconfined_layers(
             raise _refuse(
                 file, f"the stage uses {layer.realPath}, outside the confining folders", dirs
             )
+    # Clip layers with a manifest are opened only when a value is read: check them now.
+    for prim in stage.Traverse(Usd.PrimAllPrimsPredicate):
+        if not prim.HasMetadata("clips"):
+            continue
+        clips = Usd.ClipsAPI(prim)
+        for name in clips.GetClips():
+            assets = list(clips.ComputeClipAssetPaths(name))
+            assets.append(clips.GetClipManifestAssetPath(name))
+            for asset in assets:
+                resolved = asset.resolvedPath
+                if resolved and not inside(_outer(resolved), dirs):
+                    raise _refuse(
+                        file,
+                        f"<{prim.GetPath()}> uses the value clip {resolved}, outside the "
+                        "confining folders",
+                        dirs,
+                    )
