@@ -1,7 +1,9 @@
 """Fuzzing usdrig's readers and commands with mutated real files.
 
 Each case takes a real file of the shared test data (a GLB, a glTF with its
-.bin, a BVH clip, a USD text or crate layer), mutates it (bit flips,
+.bin, a BVH clip, a USD text or crate layer) or a GLB built in code at the
+start of the run (Draco-compressed, sequential and edgebreaker: no shared
+model uses Draco), mutates it (bit flips,
 truncation at a structural boundary, a duplicated or dropped chunk, line or
 token, a number replaced by NaN, infinity, a huge or a negative value, a JSON
 field removed or given the wrong type), writes it to a fresh folder and runs a
@@ -62,6 +64,109 @@ SEEDS: dict[str, list[tuple[str, tuple[str, ...]]]] = {
     "usda": [("meshes/usd-mini-car-kit/assets/wheels/wheelNormal/geo/wheelNormalGeo.usda", ())],
     "usdc": [("meshes/usd-mini-car-kit/assets/wheels/wheelVintage/geo/wheelVintageGeo.usd", ())],
 }
+
+# Kinds whose seed files are built in code at the start of a run (no third-party
+# data is copied into the repository): (kind, file name in the generated folder).
+GENERATED: dict[str, list[tuple[str, tuple[str, ...]]]] = {
+    "draco": [("draco-sequential.glb", ()), ("draco-edgebreaker.glb", ())],
+}
+# The format the mutators see for each generated kind.
+FORMAT = {"draco": "glb"}
+
+
+def _box(centre: tuple[float, float, float]) -> tuple[list, list]:
+    x, y, z = centre
+    pts = [[x + dx, y + dy, z + dz] for dz in (0, 1) for dy in (0, 1) for dx in (0, 1)]
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    tris = [t for a, b, c, d in quads for t in ((a, b, c), (a, c, d))]
+    return pts, tris
+
+
+def draco_glb(path: Path, compression_level: int) -> Path:
+    """A GLB of three separate boxes in one Draco-compressed primitive, written to *path*.
+
+    compression_level 0 encodes sequentially, 7 with edgebreaker.
+    """
+    import DracoPy
+    import numpy as np
+
+    pts: list = []
+    faces: list = []
+    for i in range(3):
+        p, t = _box((3.0 * i, 0.0, 0.0))
+        faces += [[a + len(pts), b + len(pts), c + len(pts)] for a, b, c in t]
+        pts += p
+    payload = bytes(
+        DracoPy.encode(
+            np.array(pts, np.float32),
+            np.array(faces, np.uint32),
+            compression_level=compression_level,
+        )
+    )
+    decoded = DracoPy.decode(payload)
+    n_points = len(np.asarray(decoded.points).reshape(-1, 3))
+    payload += b"\0" * (-len(payload) % 4)
+    ext = "KHR_draco_mesh_compression"
+    doc = {
+        "asset": {"version": "2.0", "generator": "usdrig fuzz"},
+        "scene": 0,
+        "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0, "name": "boxes"}],
+        "meshes": [
+            {
+                "primitives": [
+                    {
+                        "attributes": {"POSITION": 0},
+                        "indices": 1,
+                        "extensions": {ext: {"bufferView": 0, "attributes": {"POSITION": 0}}},
+                    }
+                ]
+            }
+        ],
+        "accessors": [
+            {
+                "componentType": 5126,
+                "count": n_points,
+                "type": "VEC3",
+                "min": [0.0, 0.0, 0.0],
+                "max": [7.0, 1.0, 1.0],
+            },
+            {"componentType": 5125, "count": 3 * len(faces), "type": "SCALAR"},
+        ],
+        "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": len(payload)}],
+        "buffers": [{"byteLength": len(payload)}],
+        "extensionsUsed": [ext],
+        "extensionsRequired": [ext],
+    }
+    text = json.dumps(doc).encode()
+    text += b" " * (-len(text) % 4)
+    body = struct.pack("<II", len(text), 0x4E4F534A) + text
+    body += struct.pack("<II", len(payload), 0x004E4942) + payload
+    path.write_bytes(struct.pack("<4sII", b"glTF", 2, 12 + len(body)) + body)
+    return path
+
+
+def write_generated_seeds(folder: Path) -> Path:
+    """The seed files of GENERATED, built in *folder*; returns *folder*."""
+    draco_glb(folder / "draco-sequential.glb", 0)
+    draco_glb(folder / "draco-edgebreaker.glb", 7)
+    return folder
+
+
+def seed_file(kind: str, index: int, data_dir: Path, generated: Path | None) -> tuple[Path, tuple]:
+    """The seed file *index* (wrapped) of *kind* and the files that must sit beside it."""
+    if kind in GENERATED:
+        if generated is None:
+            raise ValueError(f"{kind} seeds are generated: pass the generated folder")
+        rel, beside = GENERATED[kind][index % len(GENERATED[kind])]
+        return generated / rel, beside
+    rel, beside = SEEDS[kind][index % len(SEEDS[kind])]
+    return data_dir / rel, beside
+
+
+def kinds() -> list[str]:
+    return sorted([*SEEDS, *GENERATED])
+
 
 SPECIAL_NUMBERS = ("nan", "inf", "-inf", "1e308", "1e400", "-1", "-2147483649", "4294967296")
 JSON_SPECIALS = ("NaN", "Infinity", "-Infinity", "1e308", "1e400", "-1", "4294967296", "1.5")
@@ -230,6 +335,24 @@ def repeat_token(data: bytes, rng: random.Random, kind: str) -> bytes:
     return data[: m.end()] + b" " + m.group(0) + data[m.end() :]
 
 
+def draco_header(data: bytes, rng: random.Random, kind: str) -> bytes:
+    """A byte of a Draco payload's header or connectivity counts (the 24 bytes after its
+    magic) replaced, or its counts set to huge varints; without a payload, bit flips."""
+    at = data.find(b"DRACO")
+    if at < 0:
+        return flip_bits(data, rng, kind)
+    b = bytearray(data)
+    if rng.random() < 0.5:
+        i = at + 5 + rng.randrange(min(24, len(b) - at - 5))
+        b[i] = rng.randrange(256)
+        return bytes(b)
+    # 0xff 0xff 0xff 0xff 0x0f is the varint 2**32 - 1; shift it over the counts.
+    start = at + 11 + rng.randrange(3)
+    huge = b"\xff\xff\xff\xff\x0f"
+    b[start : start + len(huge)] = huge
+    return bytes(b[: len(data)])
+
+
 MUTATORS = {
     "flip_bits": flip_bits,
     "truncate": truncate,
@@ -242,11 +365,20 @@ MUTATORS = {
 }
 
 
+# Mutators for one kind only: they apply to a format feature the other seeds lack.
+KIND_MUTATORS = {"draco": {"draco_header": draco_header}}
+
+
+def mutators_for(kind: str) -> list[str]:
+    return sorted([*MUTATORS, *KIND_MUTATORS.get(kind, {})])
+
+
 def mutate(data: bytes, kind: str, mutator: str, seed: int) -> bytes:
     """*data* mutated by *mutator*, deterministically for *seed*."""
     if not data:
         return data
-    return MUTATORS[mutator](data, random.Random(seed), kind)
+    table = {**MUTATORS, **KIND_MUTATORS.get(kind, {})}
+    return table[mutator](data, random.Random(seed), FORMAT.get(kind, kind))
 
 
 # ---------------------------------------------------------------------------- commands
@@ -259,9 +391,11 @@ COMMANDS: dict[str, list[list[str]]] = {
     "bvh": [["motion", "{in}", "{out}.usda", "--quiet"]],
     "usda": [["inspect", "{in}"], ["check", "{in}", "--fix", "-o", "{out}.usda"]],
     "usdc": [["inspect", "{in}"], ["check", "{in}"]],
+    "draco": [["inspect", "{in}"], ["rig", "{in}", "{out}.usda", "--quiet"]],
 }
 MAIN_JOB = {
     "glb": ["{in}", "{clip}", "{out}.usda", "--quiet"],
+    "draco": ["{in}", "{clip}", "{out}.usda", "--quiet"],
     "bvh": ["{model}", "{in}", "{out}.usda", "--quiet"],
 }
 
@@ -372,10 +506,13 @@ def run_case(
     seed: int,
     command: list[str],
     companions: dict[str, str],
+    generated: Path | None = None,
 ) -> tuple[Finding | None, Result]:
-    """Mutate one seed file, run one command on it, and check every promise."""
-    rel, beside = SEEDS[kind][seed_index % len(SEEDS[kind])]
-    src = data_dir / rel
+    """Mutate one seed file, run one command on it, and check every promise.
+
+    *generated*: the folder of :func:`write_generated_seeds`, for the GENERATED kinds.
+    """
+    src, beside = seed_file(kind, seed_index, data_dir, generated)
     with tempfile.TemporaryDirectory(prefix="usdrig-fuzz-") as tmp:
         work = Path(tmp) / "in"
         outdir = Path(tmp) / "out"
@@ -445,12 +582,13 @@ def campaign(data_dir: Path, minutes: float, seed: int, timeout: float) -> Campa
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="usdrig-fuzz-demo-") as demo:
         companions = demo_companions(Path(demo))
+        generated = write_generated_seeds(Path(demo))
         try:
             while time.perf_counter() < t_end:
-                kind = rng.choice(sorted(SEEDS))
+                kind = rng.choice(kinds())
                 commands = COMMANDS[kind] + ([MAIN_JOB[kind]] if kind in MAIN_JOB else [])
                 command = rng.choice(commands)
-                mutator = rng.choice(sorted(MUTATORS))
+                mutator = rng.choice(mutators_for(kind))
                 case_seed = rng.randrange(2**32)
                 finding, res = run_case(
                     worker,
@@ -461,6 +599,7 @@ def campaign(data_dir: Path, minutes: float, seed: int, timeout: float) -> Campa
                     case_seed,
                     command,
                     companions,
+                    generated,
                 )
                 camp.cases += 1
                 camp.by_kind[kind] = camp.by_kind.get(kind, 0) + 1

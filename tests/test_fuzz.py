@@ -37,7 +37,7 @@ fuzz = _load_fuzz()
 
 # Cases per reader in CI: measured on a 2-core shared Linux box (Python 3.11.7),
 # 2026-12-17, the whole file ran in 25 s (docs/reliability.md).
-EXAMPLES = {"glb": 80, "gltf": 60, "bvh": 100, "usda": 80, "usdc": 80}
+EXAMPLES = {"glb": 80, "gltf": 60, "bvh": 100, "usda": 80, "usdc": 80, "draco": 60}
 TIMEOUT = 60.0  # seconds per case; a hang is a finding
 
 
@@ -51,6 +51,12 @@ def worker():
 @pytest.fixture(scope="module")
 def companions(tmp_path_factory) -> dict[str, str]:
     return fuzz.demo_companions(tmp_path_factory.mktemp("demo"))
+
+
+@pytest.fixture(scope="module")
+def generated(tmp_path_factory) -> Path:
+    """The seeds built in code (Draco GLBs), as the long run builds them."""
+    return fuzz.write_generated_seeds(tmp_path_factory.mktemp("seeds"))
 
 
 def _settings(kind: str):
@@ -69,41 +75,73 @@ def _commands(kind: str) -> list[list[str]]:
 
 
 def _case(kind: str):
+    seeds = fuzz.GENERATED.get(kind) or fuzz.SEEDS[kind]
     return st.tuples(
-        st.integers(0, len(fuzz.SEEDS[kind]) - 1),
-        st.sampled_from(sorted(fuzz.MUTATORS)),
+        st.integers(0, len(seeds) - 1),
+        st.sampled_from(fuzz.mutators_for(kind)),
         st.integers(0, 2**32 - 1),
         st.sampled_from(range(len(_commands(kind)))),
     )
 
 
-def _run(kind: str, case, shared_data: Path, worker, companions) -> None:
+def _run(kind: str, case, shared_data: Path, worker, companions, generated: Path) -> None:
     seed_index, mutator, seed, c = case
+    command = _commands(kind)[c]
     finding, _ = fuzz.run_case(
-        worker, shared_data, kind, seed_index, mutator, seed, _commands(kind)[c], companions
+        worker, shared_data, kind, seed_index, mutator, seed, command, companions, generated
     )
     assert finding is None, finding.one_line()
 
 
 @pytest.mark.parametrize("kind", sorted(EXAMPLES))
-def test_fuzz_reader(kind: str, shared_data: Path, worker, companions) -> None:
+def test_fuzz_reader(kind: str, shared_data: Path, worker, companions, generated) -> None:
+    assert sorted(EXAMPLES) == fuzz.kinds()
+
     @_settings(kind)
     @given(case=_case(kind))
     def run(case) -> None:
-        _run(kind, case, shared_data, worker, companions)
+        _run(kind, case, shared_data, worker, companions, generated)
 
     run()
 
 
-def test_the_mutators_are_deterministic_and_change_the_file(shared_data: Path) -> None:
-    for kind, seeds in fuzz.SEEDS.items():
-        data = (shared_data / seeds[0][0]).read_bytes()
+def test_the_mutators_are_deterministic_and_change_the_file(
+    shared_data: Path, generated: Path
+) -> None:
+    for kind in fuzz.kinds():
+        data = fuzz.seed_file(kind, 0, shared_data, generated)[0].read_bytes()
         changed = 0
-        for name in fuzz.MUTATORS:
+        names = fuzz.mutators_for(kind)
+        for name in names:
             a = fuzz.mutate(data, kind, name, 7)
             assert a == fuzz.mutate(data, kind, name, 7), (kind, name)
             changed += a != data
-        assert changed >= len(fuzz.MUTATORS) - 1, kind
+        assert changed >= len(names) - 1, kind
+
+
+def test_the_generated_draco_seeds_read_and_their_mutations_are_refused(
+    generated: Path, capfd
+) -> None:
+    """Both Draco methods are seeds; huge declared counts stop before the decoder."""
+    from usdrig.io.draco import parse_header
+
+    methods = set()
+    for name, _ in fuzz.GENERATED["draco"]:
+        path = generated / name
+        data = path.read_bytes()
+        methods.add(parse_header(data[data.find(b"DRACO") :]).method)
+        assert main(["inspect", str(path)]) == 0
+        capfd.readouterr()
+        refused = 0
+        for seed in range(40):
+            bad = generated / f"bad-{name}"
+            bad.write_bytes(fuzz.mutate(data, "draco", "draco_header", seed))
+            code = main(["inspect", str(bad)])
+            err = capfd.readouterr().err
+            assert code in (0, 2) and "Traceback" not in err, err
+            refused += code == 2 and len(err.strip().splitlines()) == 1
+        assert refused >= 20, name
+    assert methods == {"sequential", "edgebreaker"}
 
 
 def test_the_checks_catch_a_broken_promise(tmp_path: Path, shared_data: Path) -> None:
