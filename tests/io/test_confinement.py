@@ -294,6 +294,23 @@ def test_confine_refuses_value_clips_outside(
         assert "outside" not in capsys.readouterr().err
 
 
+def test_clip_paths_authored_as_strings_are_checked_without_a_crash(tmp_path: Path, capsys):
+    """USD ignores clip paths authored as strings; the walk checks them all the same."""
+    root = clipped_asset(tmp_path)
+    text = root.read_text()
+    text = text.replace("asset[] assetPaths = [@../lib/clip.usda@]", "int assetPaths = 1")
+    text = text.replace(
+        "asset manifestAssetPath = @../lib/clip.usda@",
+        'string manifestAssetPath = "../lib/clip.usda"',
+    )
+    root.write_text(text)
+    for command in ("inspect", "check"):
+        assert main(_argv(command, root, tmp_path, tmp_path / "asset")) == 2
+        err = capsys.readouterr().err
+        assert len(err.strip().splitlines()) == 1, err
+        assert "value clip @../lib/clip.usda@ resolves to" in err
+
+
 @pytest.mark.parametrize("command", COMMANDS)
 def test_the_second_check_after_the_stage_opens(
     tmp_path: Path, capsys, monkeypatch, command: str

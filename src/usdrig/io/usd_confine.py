@@ -62,6 +62,13 @@ def _refuse(file: str, what: str, folders: Sequence[str]) -> UsdInputError:
     return UsdInputError(what, file=file, hint=_HINT.format(dirs=", ".join(folders)))
 
 
+def _asset_text(value: object) -> str:
+    """The authored path of an asset value (``Sdf.AssetPath`` or a string), else ""."""
+    if isinstance(value, Sdf.AssetPath):
+        return value.path
+    return value if isinstance(value, str) else ""
+
+
 def _clip_assets(layer: Sdf.Layer) -> list[tuple[str, str, bool]]:
     """(authored, anchored, is_template) for every clip asset, manifest and template of *layer*.
 
@@ -79,14 +86,17 @@ def _clip_assets(layer: Sdf.Layer) -> list[tuple[str, str, bool]]:
         for clip_set in dict(spec.GetInfo("clips")).values():
             if not isinstance(clip_set, dict):
                 continue
-            authored = [a.path for a in clip_set.get("assetPaths", ())]
-            manifest = clip_set.get("manifestAssetPath")
-            if manifest is not None and manifest.path:
-                authored.append(manifest.path)
-            for asset in authored:
-                found.append((asset, Sdf.ComputeAssetPathRelativeToLayer(layer, asset), False))
-            template = clip_set.get("templateAssetPath")
-            if isinstance(template, str) and template:
+            values = clip_set.get("assetPaths", ())
+            listed = list(values) if isinstance(values, (list, tuple, Sdf.AssetPathArray)) else []
+            listed.append(clip_set.get("manifestAssetPath"))
+            # Authored as assets, or (a file that breaks the schema) as strings: both checked.
+            for value in listed:
+                asset = _asset_text(value)
+                if asset:
+                    anchored = Sdf.ComputeAssetPathRelativeToLayer(layer, asset)
+                    found.append((asset, anchored, False))
+            template = _asset_text(clip_set.get("templateAssetPath"))
+            if template:
                 anchored = Sdf.ComputeAssetPathRelativeToLayer(layer, template)
                 found.append((template, os.path.dirname(anchored) or ".", True))
 
@@ -169,8 +179,11 @@ def refuse_unconfined_layers(
             continue
         clips = Usd.ClipsAPI(prim)
         for name in clips.GetClips():
-            assets = list(clips.ComputeClipAssetPaths(name))
-            assets.append(clips.GetClipManifestAssetPath(name))
+            try:
+                assets = list(clips.ComputeClipAssetPaths(name))
+                assets.append(clips.GetClipManifestAssetPath(name))
+            except Exception:  # Tf.ErrorException: clips USD cannot use; it reads none of them
+                continue
             for asset in assets:
                 resolved = asset.resolvedPath
                 if resolved and not inside(_outer(resolved), dirs):
