@@ -462,23 +462,24 @@ class _Reader(_Document):
                 hint="raise it with --max-triangles N (ReadOptions.max_triangles) "
                 "if the file is trusted",
             )
-        declared = {"POSITION": head.points}
         attrs = self.field(prim, "attributes", where, dict)
-        for name, (key, source) in {
-            "POSITION": (attrs, f"{where}.attributes"),
-            "indices": (prim, where),
-        }.items():
-            if name not in key:
+        # (the accessor's holder, where it is named, its name, what the payload needs, in words)
+        wants = [
+            (attrs, f"{where}.attributes", "POSITION", head.points, f"{head.points} points"),
+            (
+                prim,
+                where,
+                "indices",
+                3 * head.faces,
+                f"{head.faces} faces need {3 * head.faces} indices",
+            ),
+        ]
+        for holder, source, name, needed, what in wants:
+            if name not in holder:
                 continue
-            a = self.index(key, name, source, "accessors")
+            a = self.index(holder, name, source, "accessors")
             count = self.field(self.table("accessors")[a], "count", f"accessors[{a}]", int)
-            wanted = 3 * head.faces if name == "indices" else declared["POSITION"]
-            if wanted > count:
-                what = (
-                    f"{head.faces} faces need {wanted} indices"
-                    if name == "indices"
-                    else f"{head.points} points"
-                )
+            if needed > count:
                 raise self.error(
                     f"the {head.method} Draco payload declares {what}, more than "
                     f"accessors[{a}] ({name}) declares ({count})",
