@@ -83,8 +83,9 @@ from usdrig.preview import preview_stage as preview
 from usdrig.rig.build import RigOptions, RigResult, rig_model
 from usdrig.rig.components import MODES, split
 from usdrig.rig.rigged import Rig
+from usdrig.usd.look import texture_files
 from usdrig.usd.rig_stage import rig_to_stage
-from usdrig.usd.stage import check_output_path, save_stage, write_text_atomic
+from usdrig.usd.stage import check_output_path, save_stage, texture_folder, write_text_atomic
 
 __all__ = [
     "BatchRow",
@@ -246,6 +247,12 @@ def rig(
             hint="write the animated rig as a standalone stage",
         )
     target = check_output_path(output) if output is not None else None
+    if as_layer and target is not None and target.suffix.lower() == ".usdz":
+        raise OutputPathError(
+            "a rig layer sublayers its input by path, which a .usdz package cannot hold",
+            file=target,
+            hint="write the layer as .usda or .usdc, or a standalone rig as .usdz",
+        )
     map_target = _check_mapping_output(mapping_output) if mapping_output is not None else None
     inputs = [_model_file(model), motion, mapping]
     if target is not None:
@@ -336,6 +343,7 @@ def rig(
             root_name=opts.root_name,
             animation=animated.retargeted.animation if animated is not None else None,
             source_motion=motion,
+            texture_folder=texture_folder(target) if target is not None else "textures",
         )
     timings["stage"] = time.perf_counter() - t0
     if hooks:
@@ -345,12 +353,16 @@ def rig(
     if validate:
         t0 = time.perf_counter()
         findings = new_findings(stage, layer_input if as_layer else None)
+        if not as_layer and scene.look is not None and target is not None:
+            findings = _without_textures_to_write(findings, texture_folder(target))
         timings["validate"] = time.perf_counter() - t0
         _refuse_errors(findings, target)
         warnings.extend(f"USD validation: {f.one_line()}" for f in findings)
     if target is not None:
         t0 = time.perf_counter()
-        save_stage(stage, target)
+        look = scene.look if not as_layer else None
+        folder = texture_folder(target)
+        save_stage(stage, target, texture_files(look, folder) if look is not None else None)
         timings["write"] = time.perf_counter() - t0
         say(f"wrote {target}")
     if map_target is not None and animated is not None:
@@ -421,6 +433,19 @@ def new_findings(stage: Usd.Stage, layer_input: str | os.PathLike[str] | None) -
         return findings
     baseline = {_finding_key(f) for f in validate_file(layer_input)}
     return [f for f in findings if _finding_key(f) not in baseline]
+
+
+def _without_textures_to_write(findings: list[Finding], folder: str) -> list[Finding]:
+    """The findings less the unresolved textures that the write itself puts in place.
+
+    The stage is validated in memory, before its textures are written next to
+    it (or into the package), so its texture paths cannot resolve yet.
+    """
+    return [
+        f
+        for f in findings
+        if not ("UnresolvableDependency" in f.rule and f"'{folder}/image" in f.message)
+    ]
 
 
 _ABS_PATH = re.compile(r"/[^\s'\"@<>]+")

@@ -343,7 +343,8 @@ def test_missing_texture_is_a_warning(tmp_path):
     (tmp_path / "present.png").write_bytes(b"")
     scene = read_gltf(doc.write_gltf(tmp_path / "tex.gltf"))
     assert scene.warnings == (
-        "images[0]: texture file 'tex%20ture.png' not found; geometry is read without it",
+        "images[0]: texture file 'tex%20ture.png' not found; "
+        "the geometry is read and its material keeps its factors",
     )
     assert scene.info["images"] == 2
 

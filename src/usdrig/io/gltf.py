@@ -56,6 +56,7 @@ from pathlib import Path
 import numpy as np
 
 from usdrig.io.gltf_document import _INDEX_TYPES, _MESHOPT, _MESHOPT_HINT, _Document
+from usdrig.io.gltf_look import read_look
 from usdrig.io.options import DEFAULT_READ, ReadOptions
 from usdrig.io.scene import PrimInfo, Scene
 
@@ -445,7 +446,8 @@ class _Reader(_Document):
                 continue
             if not self.local_file(uri, f"images[{i}].uri", "image").is_file():
                 self.warnings.append(
-                    f"images[{i}]: texture file {uri!r} not found; geometry is read without it"
+                    f"images[{i}]: texture file {uri!r} not found; "
+                    "the geometry is read and its material keeps its factors"
                 )
 
     # -- pass 6: assemble ------------------------------------------------------------
@@ -495,6 +497,7 @@ class _Reader(_Document):
         materials: list[str] = []
         colors: list[np.ndarray] = []
         groups: list[int] = []
+        sources: list[tuple[int, int, int, int, int]] = []
         n_groups = 0
         n_points = 0
         n_tris = 0
@@ -529,6 +532,7 @@ class _Reader(_Document):
                     "triangles", n_tris, "max_triangles", file=self.file, where=pw
                 )
                 mat_name, color = self.material(prims[k], pw)
+                mat_index = prims[k]["material"] if "material" in prims[k] else -1
                 for u, (use_label, matrix) in enumerate(uses):
                     with np.errstate(over="ignore", invalid="ignore"):
                         world_points = local @ matrix[:3, :3].T + matrix[:3, 3]
@@ -543,6 +547,7 @@ class _Reader(_Document):
                         tris_w = tris
                     points.append(world_points)
                     triangles.append(tris_w + n_points)
+                    sources.append((m, k, mat_index, n_points, world_points.shape[0]))
                     n_points += world_points.shape[0]
                     paths.append(f"{use_label}/primitives[{k}]")
                     materials.append(mat_name)
@@ -552,6 +557,7 @@ class _Reader(_Document):
                     groups.append(-1 if "skin" in node else n_groups + u)
             n_groups += len(uses)
         self.check_images()
+        look = read_look(self, sources, n_points) if self.read_options.look else None
         if not triangles:
             self.warnings.append("the default scene holds no triangles")
         counts = np.array([t.shape[0] for t in triangles], dtype=np.int64)
@@ -575,6 +581,7 @@ class _Reader(_Document):
             format=self.format,
             warnings=tuple(self.warnings),
             info=self.info(mesh_nodes),
+            look=look,
         )
 
 

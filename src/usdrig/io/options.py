@@ -47,6 +47,9 @@ class ReadOptions:
     max_triangles: int = 20_000_000  # a model's triangles, after triangulation and instancing
     max_joints: int = 10_000  # a clip's joints
     max_frames: int = 1_000_000  # a clip's frames
+    # Read materials, textures, UV sets and vertex colours (usdrig.io.look);
+    # False reads the geometry alone, as before the look was carried.
+    look: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "allow_paths", tuple(os.fspath(p) for p in self.allow_paths))

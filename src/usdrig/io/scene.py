@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from usdrig.io.look import Look
+
 
 @dataclass(frozen=True)
 class PrimInfo:
@@ -53,6 +55,9 @@ class Scene:
     # Free-form facts for ``usdrig inspect``: counts of meshes, skins,
     # animations and so on already in the file. Values must be JSON-able.
     info: dict = field(default_factory=dict)
+    # Materials, textures, UV sets and vertex colours (glTF input), None where
+    # the reader keeps none (``usdrig.io.look``).
+    look: Look | None = None
 
     def __post_init__(self) -> None:
         p, t = self.points, self.triangles

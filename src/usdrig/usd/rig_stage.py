@@ -49,7 +49,14 @@ from usdrig.motion.animation import RigAnimation
 from usdrig.rig.rigged import Rig, rest_translations
 from usdrig.usd import schema
 from usdrig.usd import skel as usdskel
-from usdrig.usd.stage import StageSettings, check_output_path, create_stage, save_stage
+from usdrig.usd.look import author_materials, mesh_look, texture_files
+from usdrig.usd.stage import (
+    StageSettings,
+    check_output_path,
+    create_stage,
+    save_stage,
+    texture_folder,
+)
 
 __all__ = ["mesh_names", "rig_to_stage", "write_rig"]
 
@@ -253,9 +260,20 @@ def _vertex_normals(vert_pos: np.ndarray, arr: _Meshes, tri_prim: np.ndarray) ->
     return unit.astype(np.float32)
 
 
-def _author_meshes(layer: Sdf.Layer, geom_path: str, skel_path: str, rig: Rig) -> None:
-    """Write one Mesh spec per prim with triangles under *geom_path* (Sdf only)."""
+def _author_meshes(
+    layer: Sdf.Layer,
+    geom_path: str,
+    skel_path: str,
+    rig: Rig,
+    material_paths: list[Sdf.Path] | None = None,
+) -> None:
+    """Write one Mesh spec per prim with triangles under *geom_path* (Sdf only).
+
+    With the scene's look, each Mesh also gets its UV sets, vertex colours and
+    material binding (``usdrig.usd.look.mesh_look``) to *material_paths*.
+    """
     scene = rig.model.scene
+    look = scene.look if material_paths is not None else None
     prims = scene.prims
     arr = _mesh_arrays(rig)
     names = mesh_names(prims.paths)
@@ -312,6 +330,10 @@ def _author_meshes(layer: Sdf.Layer, geom_path: str, skel_path: str, rig: Rig) -
                 opacity = Vt.FloatArray([float(alpha[i])])
                 spec = layer.GetPrimAtPath(path)
                 _attr(spec, _OPACITY, tn.FloatArray, opacity, interpolation=UsdGeom.Tokens.constant)
+            if look is not None:
+                mesh_look(
+                    layer.GetPrimAtPath(path), look, i, arr.vert_point[v0:v1], material_paths or []
+                )
 
 
 def rig_to_stage(
@@ -320,6 +342,7 @@ def rig_to_stage(
     root_name: str = "",
     animation: RigAnimation | None = None,
     source_motion: str | os.PathLike[str] | None = None,
+    texture_folder: str = "textures",
 ) -> Usd.Stage:
     """Build an in-memory UsdSkel stage of *rig* (layout in the module docstring).
 
@@ -339,6 +362,9 @@ def rig_to_stage(
     source_motion : path-like, optional
         The motion file the animation came from, recorded (as given) in the
         provenance (``usdrig.usd.schema``) with the model file and rig settings.
+    texture_folder : str, optional
+        Where, relative to the stage's file, the textures of the scene's look
+        are referred to (``usdrig.usd.look.texture_files`` gives their bytes).
 
     Returns
     -------
@@ -385,8 +411,11 @@ def rig_to_stage(
     if animation is not None:
         author_rig_animation(stage, skel, skel_path, joints, animation, rest_t)
 
-    # 4. Geometry: one Mesh per source prim, bound to the Skeleton.
-    _author_meshes(stage.GetRootLayer(), f"{root}/Geometry", skel_path, rig)
+    # 4. Materials, then geometry: one Mesh per source prim, bound to the Skeleton.
+    material_paths = None
+    if scene.look is not None:
+        material_paths = author_materials(stage, root, scene.look, texture_folder)
+    _author_meshes(stage.GetRootLayer(), f"{root}/Geometry", skel_path, rig, material_paths)
     return stage
 
 
@@ -435,7 +464,9 @@ def write_rig(
     """Build the stage of *rig* (see :func:`rig_to_stage`) and save it atomically.
 
     The format follows the extension: ``.usda`` text, ``.usdc`` and ``.usd``
-    binary. Returns the written path.
+    binary, ``.usdz`` a package with the textures. Textures of the model's
+    look go to ``<stem>_textures/`` beside the stage (or into the package).
+    Returns the written path.
 
     Raises
     ------
@@ -443,5 +474,13 @@ def write_rig(
         Unknown extension, missing folder, or USD could not write the file.
     """
     target = check_output_path(out_path)  # fail before the work on a bad target
-    stage = rig_to_stage(rig, root_name=root_name, animation=animation, source_motion=source_motion)
-    return save_stage(stage, target)
+    folder = texture_folder(target)
+    stage = rig_to_stage(
+        rig,
+        root_name=root_name,
+        animation=animation,
+        source_motion=source_motion,
+        texture_folder=folder,
+    )
+    look = rig.model.scene.look
+    return save_stage(stage, target, texture_files(look, folder) if look is not None else None)

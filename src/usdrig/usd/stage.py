@@ -10,6 +10,7 @@ existing output untouched.
 from __future__ import annotations
 
 import os
+import shutil
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,7 +20,7 @@ from pxr import Sdf, Usd, UsdGeom
 from usdrig.core.version import __version__
 from usdrig.errors import OutputError, OutputPathError
 
-USD_EXTENSIONS = (".usda", ".usdc", ".usd")
+USD_EXTENSIONS = (".usda", ".usdc", ".usd", ".usdz")
 
 
 @dataclass(frozen=True)
@@ -44,7 +45,7 @@ def check_output_path(path: str | os.PathLike[str]) -> Path:
         raise OutputPathError(
             f"unknown output extension {p.suffix or '(none)'!r}",
             file=p,
-            hint="use .usda (text), .usdc (binary) or .usd (binary)",
+            hint="use .usda (text), .usdc or .usd (binary), or .usdz (package with textures)",
         )
     if p.is_dir():
         raise OutputPathError("is a folder, not a file name", file=p, hint="give a file name")
@@ -105,14 +106,36 @@ def create_stage(settings: StageSettings, default_prim: str) -> Usd.Stage:
     return stage
 
 
-def save_stage(stage: Usd.Stage, path: str | os.PathLike[str]) -> Path:
+def texture_folder(path: str | os.PathLike[str]) -> str:
+    """The folder, relative to an output stage, that its textures are written to."""
+    return f"{Path(path).stem}_textures"
+
+
+def save_stage(
+    stage: Usd.Stage, path: str | os.PathLike[str], files: dict[str, bytes] | None = None
+) -> Path:
     """Export *stage*'s root layer to *path* atomically; return the path.
 
     The format follows the extension (``.usda`` text; ``.usdc`` and ``.usd``
-    binary crate). The temporary file keeps the extension so that Sdf picks the
-    same file format, and sits in the target folder so the rename is atomic.
+    binary crate; ``.usdz`` a package). The temporary file keeps the extension
+    so that Sdf picks the same file format, and sits in the target folder so
+    the rename is atomic.
+
+    *files* are ``{path relative to the stage: bytes}`` the stage refers to
+    (its textures): written next to the target, each atomically and before the
+    stage, or into the ``.usdz`` package after the stage's crate layer.
     """
     target = check_output_path(path)
+    if target.suffix.lower() == ".usdz":
+        return _save_usdz(stage, target, files or {})
+    for rel, data in sorted((files or {}).items()):
+        file = target.parent / rel
+        try:
+            file.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise write_failed(file, exc) from None
+        if not (file.is_file() and file.read_bytes() == data):
+            write_bytes_atomic(file, data)
     tmp = temp_beside(target)
     try:
         # Only the generic .usd format takes a "format" argument (text or crate).
@@ -129,6 +152,58 @@ def save_stage(stage: Usd.Stage, path: str | os.PathLike[str]) -> Path:
         _remove_quietly(tmp)
         raise
     except Exception as exc:  # an Sdf/Tf error or an OS error mid-write
+        _remove_quietly(tmp)
+        raise write_failed(target, exc) from None
+    return target
+
+
+def _save_usdz(stage: Usd.Stage, target: Path, files: dict[str, bytes]) -> Path:
+    """Package the stage (as crate, first entry) and *files* into *target* atomically.
+
+    ``Sdf.ZipFileWriter`` stores the files uncompressed and 64-byte aligned,
+    as the usdz specification asks, and writes no time stamps, so the same
+    stage and files give the same bytes.
+    """
+    tmp = temp_beside(target)
+    folder = Path(tempfile.mkdtemp(prefix=f".{target.stem}.", dir=target.parent))
+    try:
+        layer_name = f"{target.stem}.usdc"
+        layer_file = folder / layer_name
+        if not canonical_layer(stage.GetRootLayer()).Export(str(layer_file)):
+            raise write_failed(target, "USD could not write the file")
+        writer = Sdf.ZipFileWriter.CreateNew(tmp)
+        writer.AddFile(str(layer_file), layer_name)
+        for rel, data in sorted(files.items()):
+            file = folder / rel
+            file.parent.mkdir(parents=True, exist_ok=True)
+            file.write_bytes(data)
+            writer.AddFile(str(file), rel)
+        if not writer.Save():
+            raise write_failed(target, "USD could not write the package")
+        del writer
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, target)
+    except OutputError:
+        _remove_quietly(tmp)
+        raise
+    except Exception as exc:  # an Sdf/Tf error or an OS error mid-write
+        _remove_quietly(tmp)
+        raise write_failed(target, exc) from None
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    return target
+
+
+def write_bytes_atomic(path: str | os.PathLike[str], data: bytes) -> Path:
+    """Write *data* to *path* through a temporary file in the same folder."""
+    target = Path(path)
+    tmp = temp_beside(target)
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, target)
+    except OSError as exc:
         _remove_quietly(tmp)
         raise write_failed(target, exc) from None
     return target
