@@ -439,12 +439,18 @@ def _without_textures_to_write(findings: list[Finding], folder: str) -> list[Fin
     """The findings less the unresolved textures that the write itself puts in place.
 
     The stage is validated in memory, before its textures are written next to
-    it (or into the package), so its texture paths cannot resolve yet.
+    it (or into the package), so its texture paths cannot resolve yet: the
+    validators that resolve them (``MissingReferenceValidator``,
+    ``NormalMapTextureValidator``) report them. The written file is validated
+    with its textures in the tests (``tests/usd/test_look.py``).
     """
     return [
         f
         for f in findings
-        if not ("UnresolvableDependency" in f.rule and f"'{folder}/image" in f.message)
+        if not (
+            ("UnresolvableDependency" in f.rule or "InvalidFile" in f.rule)
+            and f"{folder}/image" in f.message
+        )
     ]
 
 
