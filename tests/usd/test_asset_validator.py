@@ -187,3 +187,25 @@ def test_rig_layer_adds_no_errors_to_its_input(
     assert new == [], f"errors the rig layer adds:\n{_show(new)}"
     # No finding is about the rig layer itself (the ASCII rule names each layer).
     assert not [e for e in errors if str(path) in e.message]
+
+
+@pytest.mark.parametrize("ext", ["usdc", "usdz"])
+def test_textured_model_outputs_have_no_errors(
+    engine: oav.ValidationEngine, tmp_path: Path, ext: str
+) -> None:
+    """The textured robot (two textures, two UV sets, normal map, MASK, BLEND) through
+    the main job: the materials, their textures and the package pass with no error."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from textured_model import write_textured_inputs
+
+    model, walk = write_textured_inputs(tmp_path / "in")
+    out = tmp_path / f"textured.{ext}"
+    _cli(model, walk, out)
+    issues = _issues(engine, out)
+    _assert_no_errors(_errors(issues), out.name)
+    rules = {i.rule for i in issues}
+    assert not {r for r in rules if "Material" in r or "Texture" in r} - {
+        "NormalMapTextureChecker"
+    }, _show(issues)
