@@ -329,7 +329,9 @@ def rig(
     if hooks:
         warnings.extend(_hooks.run(_hooks.POST_RIG, details, context, timings))
 
-    # 3. Stage.
+    # 3. Stage. Its textures are referred to in OUT_textures/ beside OUT ("textures/"
+    # without an output: usdrig.usd.look.texture_files gives their bytes).
+    folder = texture_folder(target) if target is not None else "textures"
     t0 = time.perf_counter()
     if as_layer:
         from usdrig.usd.layer import rig_layer
@@ -343,7 +345,7 @@ def rig(
             root_name=opts.root_name,
             animation=animated.retargeted.animation if animated is not None else None,
             source_motion=motion,
-            texture_folder=texture_folder(target) if target is not None else "textures",
+            texture_folder=folder,
         )
     timings["stage"] = time.perf_counter() - t0
     if hooks:
@@ -353,15 +355,14 @@ def rig(
     if validate:
         t0 = time.perf_counter()
         findings = new_findings(stage, layer_input if as_layer else None)
-        if not as_layer and scene.look is not None and target is not None:
-            findings = _without_textures_to_write(findings, texture_folder(target))
+        if not as_layer and scene.look is not None:
+            findings = _without_textures_to_write(findings, folder)
         timings["validate"] = time.perf_counter() - t0
         _refuse_errors(findings, target)
         warnings.extend(f"USD validation: {f.one_line()}" for f in findings)
     if target is not None:
         t0 = time.perf_counter()
         look = scene.look if not as_layer else None
-        folder = texture_folder(target)
         save_stage(stage, target, texture_files(look, folder) if look is not None else None)
         timings["write"] = time.perf_counter() - t0
         say(f"wrote {target}")

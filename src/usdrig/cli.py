@@ -215,7 +215,9 @@ def _parser_rig(sub: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("model", help="a .gltf, .glb, .usd, .usda, .usdc or .usdz file")
-    p.add_argument("out", help="output .usda, .usdc or .usd")
+    p.add_argument(
+        "out", help="output .usda, .usdc, .usd or .usdz (the extension chooses the format)"
+    )
     _add_components(p)
     _add_epsilon(p)
     p.add_argument(
@@ -234,14 +236,17 @@ def _parser_motion(sub: argparse._SubParsersAction) -> None:
         help="convert a BVH clip to UsdSkel",
         description="Convert a BVH clip to a UsdSkel stage: a SkelRoot (the default prim) "
         "holding a Skeleton and a bound SkelAnimation, one time code per frame at the clip's "
-        "rate. The format is chosen by the extension (.usda text, .usdc/.usd binary).",
+        "rate. The format is chosen by the extension (.usda text, .usdc/.usd binary, "
+        ".usdz package).",
         epilog="examples:\n  usdrig motion walk.bvh walk.usda\n"
         "  usdrig motion walk.bvh walk.usdc --meters-per-unit 1      # centimetres to metres\n"
         "  usdrig motion zombie.bvh zombie.usda --motion-up-axis Z --up-axis Y",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("bvh", help="input .bvh clip")
-    p.add_argument("out", help="output .usda, .usdc or .usd")
+    p.add_argument(
+        "out", help="output .usda, .usdc, .usd or .usdz (the extension chooses the format)"
+    )
     p.add_argument(
         "--motion-up-axis",
         choices=("Y", "Z", "auto"),
@@ -377,7 +382,7 @@ def _parser_demo(sub: argparse._SubParsersAction) -> None:
         nargs="?",
         default=None,
         metavar="OUT",
-        help="output .usda, .usdc or .usd (default DIR/robot_walk.usda)",
+        help="output .usda, .usdc, .usd or .usdz (default DIR/robot_walk.usda)",
     )
     p.add_argument(
         "--inputs",
@@ -694,7 +699,11 @@ def main_job_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("model", metavar="IN", help="a .gltf, .glb, .usd, .usda, .usdc or .usdz file")
     p.add_argument("motion", metavar="MOTION", help="a .bvh clip")
-    p.add_argument("out", metavar="OUT", help="output .usda, .usdc or .usd")
+    p.add_argument(
+        "out",
+        metavar="OUT",
+        help="output .usda, .usdc, .usd or .usdz (the extension chooses the format)",
+    )
     _add_components(p)
     _add_epsilon(p)
     p.add_argument(

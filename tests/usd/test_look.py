@@ -284,3 +284,12 @@ def test_shared_model_materials_bound_to_the_same_triangles(shared_data, tmp_pat
         n = len(UsdGeom.Mesh(prim).GetFaceVertexCountsAttr().Get())
         got[key] = got.get(key, 0) + n
     assert got == expected
+
+
+def test_without_an_output_the_stage_refers_to_textures(tmp_path):
+    """In memory (no output): validation passes and the textures are under textures/."""
+    model, _ = write_textured_inputs(tmp_path)
+    result = api.rig(model)
+    tex = UsdShade.Shader(result.stage.GetPrimAtPath(f"{LOOKS}/Leaf/baseColorTexture"))
+    assert tex.GetInput("file").Get().path == "./textures/image01.png"
+    assert not (tmp_path / "textures").exists()

@@ -128,14 +128,27 @@ def save_stage(
     target = check_output_path(path)
     if target.suffix.lower() == ".usdz":
         return _save_usdz(stage, target, files or {})
-    for rel, data in sorted((files or {}).items()):
-        file = target.parent / rel
-        try:
-            file.parent.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise write_failed(file, exc) from None
-        if not (file.is_file() and file.read_bytes() == data):
-            write_bytes_atomic(file, data)
+    created: list[Path] = []  # removed again if the stage cannot be written
+    try:
+        for rel, data in sorted((files or {}).items()):
+            file = target.parent / rel
+            try:
+                file.parent.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise write_failed(file, exc) from None
+            if not (file.is_file() and file.read_bytes() == data):
+                if not file.exists():
+                    created.append(file)
+                write_bytes_atomic(file, data)
+        _export_layer(stage, target)
+    except BaseException:
+        for file in created:
+            _remove_quietly(str(file))
+        raise
+    return target
+
+
+def _export_layer(stage: Usd.Stage, target: Path) -> None:
     tmp = temp_beside(target)
     try:
         # Only the generic .usd format takes a "format" argument (text or crate).
@@ -154,7 +167,6 @@ def save_stage(
     except Exception as exc:  # an Sdf/Tf error or an OS error mid-write
         _remove_quietly(tmp)
         raise write_failed(target, exc) from None
-    return target
 
 
 def _save_usdz(stage: Usd.Stage, target: Path, files: dict[str, bytes]) -> Path:
