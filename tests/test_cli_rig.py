@@ -252,7 +252,10 @@ def test_inputs_are_not_modified(rigged: Rigged) -> None:
 @pytest.mark.parametrize("ext", [".usda", ".usdc"])
 def test_output_is_byte_identical_across_runs(shared_data: Path, tmp_path: Path, ext) -> None:
     model = shared_data / "meshes" / "kenney-platformer" / "character.glb"
-    a, b = tmp_path / f"a{ext}", tmp_path / f"b{ext}"
+    # One name in two folders: the stage refers to its textures in OUT_textures/.
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    a, b = tmp_path / "a" / f"out{ext}", tmp_path / "b" / f"out{ext}"
     assert run_cli("rig", model, a, "--quiet")[0] == 0
     assert run_cli("rig", model, b, "--quiet")[0] == 0
     assert a.read_bytes() == b.read_bytes()
@@ -280,12 +283,15 @@ def test_output_is_byte_identical_in_another_process(shared_data: Path, tmp_path
         assert proc.returncode == 0, proc.stderr
         assert "Traceback" not in proc.stderr
 
-    a, b = tmp_path / "seed1.usdc", tmp_path / "seed2.usdc"
+    # One name in several folders: the stage refers to its textures in OUT_textures/.
+    for name in ("seed1", "seed2", "here", "there"):
+        (tmp_path / name).mkdir()
+    a, b = tmp_path / "seed1" / "out.usdc", tmp_path / "seed2" / "out.usdc"
     fresh(a, "1")
     fresh(b, "4242")
     assert a.read_bytes() == b.read_bytes()
     for ext in (".usda", ".usdc"):
-        here, there = tmp_path / f"in_process{ext}", tmp_path / f"subprocess{ext}"
+        here, there = tmp_path / "here" / f"out{ext}", tmp_path / "there" / f"out{ext}"
         assert run_cli("rig", model, here, "--quiet")[0] == 0
         fresh(there, "7")
         assert here.read_bytes() == there.read_bytes()
