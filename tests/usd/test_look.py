@@ -293,3 +293,11 @@ def test_without_an_output_the_stage_refers_to_textures(tmp_path):
     tex = UsdShade.Shader(result.stage.GetPrimAtPath(f"{LOOKS}/Leaf/baseColorTexture"))
     assert tex.GetInput("file").Get().path == "./textures/image01.png"
     assert not (tmp_path / "textures").exists()
+
+
+def test_no_usd_noise_about_textures_not_yet_written(tmp_path, capfd):
+    """The in-memory validation before the write does not print USD warnings."""
+    result = _run(tmp_path, "robot.usdc")
+    err = capfd.readouterr().err
+    assert "Failed to resolve" not in err and "robot_textures" not in err
+    assert not [w for w in result.warnings if w.startswith("USD:")]
