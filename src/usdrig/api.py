@@ -59,12 +59,13 @@ import json
 import os
 import re
 import time
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
 
-from pxr import Usd
+from pxr import Tf, Usd
 
 from usdrig import hooks as _hooks
 from usdrig.batch.tasks import Row as BatchRow
@@ -83,8 +84,9 @@ from usdrig.preview import preview_stage as preview
 from usdrig.rig.build import RigOptions, RigResult, rig_model
 from usdrig.rig.components import MODES, split
 from usdrig.rig.rigged import Rig
+from usdrig.usd.look import texture_files
 from usdrig.usd.rig_stage import rig_to_stage
-from usdrig.usd.stage import check_output_path, save_stage, write_text_atomic
+from usdrig.usd.stage import check_output_path, save_stage, texture_folder, write_text_atomic
 
 __all__ = [
     "BatchRow",
@@ -246,6 +248,12 @@ def rig(
             hint="write the animated rig as a standalone stage",
         )
     target = check_output_path(output) if output is not None else None
+    if as_layer and target is not None and target.suffix.lower() == ".usdz":
+        raise OutputPathError(
+            "a rig layer sublayers its input by path, which a .usdz package cannot hold",
+            file=target,
+            hint="write the layer as .usda or .usdc, or a standalone rig as .usdz",
+        )
     map_target = _check_mapping_output(mapping_output) if mapping_output is not None else None
     inputs = [_model_file(model), motion, mapping]
     if target is not None:
@@ -322,7 +330,9 @@ def rig(
     if hooks:
         warnings.extend(_hooks.run(_hooks.POST_RIG, details, context, timings))
 
-    # 3. Stage.
+    # 3. Stage. Its textures are referred to in OUT_textures/ beside OUT ("textures/"
+    # without an output: usdrig.usd.look.texture_files gives their bytes).
+    folder = texture_folder(target) if target is not None else "textures"
     t0 = time.perf_counter()
     if as_layer:
         from usdrig.usd.layer import rig_layer
@@ -336,6 +346,7 @@ def rig(
             root_name=opts.root_name,
             animation=animated.retargeted.animation if animated is not None else None,
             source_motion=motion,
+            texture_folder=folder,
         )
     timings["stage"] = time.perf_counter() - t0
     if hooks:
@@ -344,13 +355,19 @@ def rig(
     # 4. Validate, write.
     if validate:
         t0 = time.perf_counter()
-        findings = new_findings(stage, layer_input if as_layer else None)
+        if not as_layer and scene.look is not None:
+            with _textures_not_yet_written(folder, warnings):
+                findings = new_findings(stage, None)
+            findings = _without_textures_to_write(findings, folder)
+        else:
+            findings = new_findings(stage, layer_input if as_layer else None)
         timings["validate"] = time.perf_counter() - t0
         _refuse_errors(findings, target)
         warnings.extend(f"USD validation: {f.one_line()}" for f in findings)
     if target is not None:
         t0 = time.perf_counter()
-        save_stage(stage, target)
+        look = scene.look if not as_layer else None
+        save_stage(stage, target, texture_files(look, folder) if look is not None else None)
         timings["write"] = time.perf_counter() - t0
         say(f"wrote {target}")
     if map_target is not None and animated is not None:
@@ -421,6 +438,48 @@ def new_findings(stage: Usd.Stage, layer_input: str | os.PathLike[str] | None) -
         return findings
     baseline = {_finding_key(f) for f in validate_file(layer_input)}
     return [f for f in findings if _finding_key(f) not in baseline]
+
+
+@contextmanager
+def _textures_not_yet_written(folder: str, warnings: list[str]) -> Iterator[None]:
+    """Trap USD's diagnostics while the stage is validated before its textures exist.
+
+    USD's dependency walk warns on stderr about every texture it cannot
+    resolve yet; those about the textures the write puts in place are
+    dropped, any other becomes a warning of the result.
+    """
+    trap_type = getattr(Tf, "DiagnosticTrap", None)
+    if trap_type is None:  # older usd-core: USD prints them itself
+        yield
+        return
+    with trap_type() as trap:
+        try:
+            yield
+        finally:
+            for diag in [*trap.GetErrors(), *trap.GetWarnings()]:
+                text = " ".join(str(diag.commentary).split())
+                if f"{folder}/image" not in text:
+                    warnings.append(f"USD: {text}")
+            trap.Clear()
+
+
+def _without_textures_to_write(findings: list[Finding], folder: str) -> list[Finding]:
+    """The findings less the unresolved textures that the write itself puts in place.
+
+    The stage is validated in memory, before its textures are written next to
+    it (or into the package), so its texture paths cannot resolve yet: the
+    validators that resolve them (``MissingReferenceValidator``,
+    ``NormalMapTextureValidator``) report them. The written file is validated
+    with its textures in the tests (``tests/usd/test_look.py``).
+    """
+    return [
+        f
+        for f in findings
+        if not (
+            ("UnresolvableDependency" in f.rule or "InvalidFile" in f.rule)
+            and f"{folder}/image" in f.message
+        )
+    ]
 
 
 _ABS_PATH = re.compile(r"/[^\s'\"@<>]+")
