@@ -301,3 +301,13 @@ def test_no_usd_noise_about_textures_not_yet_written(tmp_path, capfd):
     err = capfd.readouterr().err
     assert "Failed to resolve" not in err and "robot_textures" not in err
     assert not [w for w in result.warnings if w.startswith("USD:")]
+
+
+def test_usdz_entries_carry_one_fixed_date(tmp_path):
+    """Sdf.ZipFileWriter stores each file's modification time: packages written a
+    second apart differed in those bytes alone. Every entry is dated 1980-01-02 noon."""
+    import zipfile
+
+    out = _run(tmp_path, "robot.usdz").output
+    with zipfile.ZipFile(out) as z:
+        assert {i.date_time for i in z.infolist()} == {(1980, 1, 2, 12, 0, 0)}

@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -173,8 +174,9 @@ def _save_usdz(stage: Usd.Stage, target: Path, files: dict[str, bytes]) -> Path:
     """Package the stage (as crate, first entry) and *files* into *target* atomically.
 
     ``Sdf.ZipFileWriter`` stores the files uncompressed and 64-byte aligned,
-    as the usdz specification asks, and writes no time stamps, so the same
-    stage and files give the same bytes.
+    as the usdz specification asks, with each file's modification time: every
+    file is dated ``_PACKAGE_TIME`` first, so the same stage and files give the
+    same bytes.
     """
     tmp = temp_beside(target)
     folder = Path(tempfile.mkdtemp(prefix=f".{target.stem}.", dir=target.parent))
@@ -184,11 +186,13 @@ def _save_usdz(stage: Usd.Stage, target: Path, files: dict[str, bytes]) -> Path:
         if not canonical_layer(stage.GetRootLayer()).Export(str(layer_file)):
             raise write_failed(target, "USD could not write the file")
         writer = Sdf.ZipFileWriter.CreateNew(tmp)
+        _fix_time(layer_file)
         writer.AddFile(str(layer_file), layer_name)
         for rel, data in sorted(files.items()):
             file = folder / rel
             file.parent.mkdir(parents=True, exist_ok=True)
             file.write_bytes(data)
+            _fix_time(file)
             writer.AddFile(str(file), rel)
         if not writer.Save():
             raise write_failed(target, "USD could not write the package")
@@ -204,6 +208,18 @@ def _save_usdz(stage: Usd.Stage, target: Path, files: dict[str, bytes]) -> Path:
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     return target
+
+
+# The time every file of a package is dated: Sdf.ZipFileWriter stores each
+# file's modification time (as a local DOS date and time), so files written a
+# second apart made packages that differed in those bytes alone. Local noon on
+# 1980-01-02, the start of DOS time, reads back as the same fields in any time
+# zone.
+_PACKAGE_TIME = time.mktime((1980, 1, 2, 12, 0, 0, 0, 0, -1))
+
+
+def _fix_time(file: Path) -> None:
+    os.utime(file, (_PACKAGE_TIME, _PACKAGE_TIME))
 
 
 def write_bytes_atomic(path: str | os.PathLike[str], data: bytes) -> Path:
