@@ -12,13 +12,13 @@ beside the target and renamed over it, so a failure leaves no partial image.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from usdrig.core.version import __version__
 from usdrig.errors import OutputPathError
+from usdrig.usd.stage import temp_beside
 
 __all__ = ["IMAGE_EXTENSIONS", "check_image_path", "write_image"]
 
@@ -60,15 +60,7 @@ def write_image(
         spec.attribute("compression", "zip")
     else:
         data = np.ascontiguousarray(np.round(np.clip(pixels, 0.0, 1.0) * 255.0).astype(np.uint8))
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.", suffix=p.suffix, dir=folder)
-    except OSError as exc:
-        raise OutputPathError(
-            f"cannot write in the output folder ({exc.strerror or exc})",
-            file=p,
-            hint="write to a folder you may write to",
-        ) from None
-    os.close(fd)
+    tmp = temp_beside(p)
     try:
         out = oiio.ImageOutput.create(tmp)
         if out is None or not out.open(tmp, spec) or not out.write_image(data) or not out.close():

@@ -43,6 +43,7 @@ from __future__ import annotations
 import atexit
 import contextlib
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path, PurePath
@@ -312,6 +313,11 @@ def read_provenance(prim: Usd.Prim) -> Provenance | None:
         attr = prim.GetAttribute(name)
         return attr.Get(Usd.TimeCode.Default()) if attr and attr.HasAuthoredValue() else None
 
+    return _provenance(get)
+
+
+def _provenance(get: Callable[[str], object]) -> Provenance:
+    """A Provenance from *get* (attribute name -> authored value or None)."""
     count, eps = get(COMPONENT_COUNT), get(CONTACT_EPSILON)
     return Provenance(
         version=str(get(VERSION) or ""),
@@ -350,13 +356,4 @@ def read_file_provenance(path: str | os.PathLike[str]) -> Provenance | None:
         attr = spec.attributes.get(name)
         return attr.default if attr is not None and attr.HasDefaultValue() else None
 
-    count, eps = get(COMPONENT_COUNT), get(CONTACT_EPSILON)
-    return Provenance(
-        version=str(get(VERSION) or ""),
-        source_model=str(get(SOURCE_MODEL) or ""),
-        source_motion=str(get(SOURCE_MOTION) or ""),
-        component_mode=str(get(COMPONENT_MODE) or ""),
-        component_count=None if count is None else int(count),
-        contact_epsilon=None if eps is None else float(eps),
-        options=str(get(OPTIONS) or ""),
-    )
+    return _provenance(get)
