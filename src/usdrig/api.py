@@ -59,13 +59,12 @@ import json
 import os
 import re
 import time
-from collections.abc import Callable, Iterable, Iterator, Mapping
-from contextlib import contextmanager
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
 
-from pxr import Tf, Usd
+from pxr import Usd
 
 from usdrig import hooks as _hooks
 from usdrig.batch.tasks import Row as BatchRow
@@ -75,6 +74,7 @@ from usdrig.core.paths import refuse_output_over_inputs
 from usdrig.errors import InputError, OutputError, OutputPathError, UsdrigError
 from usdrig.io import ReadOptions, load_motion, load_scene
 from usdrig.io.usd import USD_EXTENSIONS, read_usd
+from usdrig.io.usd_open import trapped_diagnostics
 from usdrig.motion.animate import Animated, animate
 from usdrig.motion.mapping import JointMapping
 from usdrig.motion.mapping_file import mapping_to_json
@@ -356,8 +356,12 @@ def rig(
     if validate:
         t0 = time.perf_counter()
         if not as_layer and scene.look is not None:
-            with _textures_not_yet_written(folder, warnings):
+            # USD warns on stderr about every texture it cannot resolve yet;
+            # those the write puts in place are dropped, others are warnings.
+            trapped: list[str] = []
+            with trapped_diagnostics(trapped):
                 findings = new_findings(stage, None)
+            warnings.extend(w for w in trapped if f"{folder}/image" not in w)
             findings = _without_textures_to_write(findings, folder)
         else:
             findings = new_findings(stage, layer_input if as_layer else None)
@@ -438,29 +442,6 @@ def new_findings(stage: Usd.Stage, layer_input: str | os.PathLike[str] | None) -
         return findings
     baseline = {_finding_key(f) for f in validate_file(layer_input)}
     return [f for f in findings if _finding_key(f) not in baseline]
-
-
-@contextmanager
-def _textures_not_yet_written(folder: str, warnings: list[str]) -> Iterator[None]:
-    """Trap USD's diagnostics while the stage is validated before its textures exist.
-
-    USD's dependency walk warns on stderr about every texture it cannot
-    resolve yet; those about the textures the write puts in place are
-    dropped, any other becomes a warning of the result.
-    """
-    trap_type = getattr(Tf, "DiagnosticTrap", None)
-    if trap_type is None:  # older usd-core: USD prints them itself
-        yield
-        return
-    with trap_type() as trap:
-        try:
-            yield
-        finally:
-            for diag in [*trap.GetErrors(), *trap.GetWarnings()]:
-                text = " ".join(str(diag.commentary).split())
-                if f"{folder}/image" not in text:
-                    warnings.append(f"USD: {text}")
-            trap.Clear()
 
 
 def _without_textures_to_write(findings: list[Finding], folder: str) -> list[Finding]:

@@ -75,7 +75,7 @@ from usdrig.io.usd_open import (
     _clean,
     _open,
     _summarise_tf_error,
-    _trapped_diagnostics,
+    trapped_diagnostics,
 )
 
 __all__ = ["USD_EXTENSIONS", "read_usd", "triangulate"]
@@ -118,7 +118,7 @@ def read_usd(source: str | os.PathLike[str] | Usd.Stage, read: ReadOptions = DEF
     """
     warnings: list[str] = []
     diagnostics: list[str] = []
-    with _trapped_diagnostics(diagnostics):
+    with trapped_diagnostics(diagnostics):
         stage, file, fmt = _open(source, warnings, read.confine)
         try:
             scene = _read_stage(stage, file, fmt, warnings, read)

@@ -116,7 +116,7 @@ def _summarise_tf_error(exc: Exception) -> tuple[str | None, str]:
 
 
 @contextmanager
-def _trapped_diagnostics(out: list[str]) -> Iterator[None]:
+def trapped_diagnostics(out: list[str]) -> Iterator[None]:
     """Collect into ``out`` the warnings and errors USD would print on stderr."""
     trap_type = getattr(Tf, "DiagnosticTrap", None)
     if trap_type is None:  # older usd-core: USD prints them itself
