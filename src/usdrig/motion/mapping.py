@@ -1,8 +1,9 @@
 """Joint mapping: which animation joint drives each rig joint (method 5; the paper's 3.4).
 
 Both skeletons are trees over positions in one canonical frame (Y up, facing
-+Z, left on +X), scaled to unit height and placed with their ground at 0 and
-their horizontal centre at the origin. Then, as in the paper:
++Z, left on +X), scaled to unit height and placed with their ground at 0,
+the rig with its horizontal centre at the origin, the clip with its hips there
+(where a symmetric model's mirror plane is). Then, as in the paper:
 
 1. A *branch* is the path from the root to one leaf. The rig's high-resolution
    tree has I branches, its low-resolution tree L, the animation skeleton J.
