@@ -49,14 +49,18 @@ def load_benchmark(name: str):
     return mod
 
 
-def rigeval(shared_data: Path, stage: Path, gt: Path | None = None) -> dict:
-    """``rigeval.py STAGE [--gt GT] --json``, the shared evaluator, run as a process."""
+def rigeval(
+    shared_data: Path, stage: Path, gt: Path | None = None, motion: Path | None = None
+) -> dict:
+    """``rigeval.py STAGE [--gt GT] [--motion CLIP] --json``, the shared evaluator, as a process."""
     tool = shared_data.parent / "tools" / "rigeval.py"
     if not tool.is_file():
         pytest.fail(f"{tool} is missing from the shared data")
     cmd = [sys.executable, str(tool), str(stage), "--json"]
     if gt is not None:
         cmd += ["--gt", str(gt)]
+    if motion is not None:
+        cmd += ["--motion", str(motion)]
     run = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=False)
     assert run.stdout, run.stderr[-2000:]
     return json.loads(run.stdout)

@@ -110,8 +110,9 @@ class Options:
     root_name: str = ""  # SkelRoot name of a standalone rig; "" derives it from the file
     motion_up_axis: str = "auto"  # the clip's up axis: "auto" (detected), "Y" or "Z"
     root_motion: str = "full"  # "full", "in-place" or "none" (usdrig.motion.retarget)
-    # "geometry": a joint turns only as far as its parts stay attached to its
-    # parent's (usdrig.rig.attachment); "none": the clip's turns as they are.
+    # "geometry": a joint turns only as far as its parts do not lift off its
+    # parent's (usdrig.rig.attachment); "meeting-points": only as far as the
+    # points where they meet stay together; "none": the clip's turns as they are.
     joint_limits: str = "geometry"
     rig: RigOptions = field(default_factory=RigOptions)  # everything else of the method
     # Where the readers may go (glTF URIs, USD layers) and how big inputs may be.
@@ -388,6 +389,7 @@ def rig(
             motion=os.fspath(motion),
             limited=limited,
             held=held,
+            modes=dict(zip(names, animated.limit_modes, strict=True)),
         )
         write_text_atomic(map_target, text)
         say(f"wrote {map_target}")

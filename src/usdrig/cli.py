@@ -753,10 +753,12 @@ def _add_motion_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--joint-limits",
-        choices=("geometry", "none"),
+        choices=("geometry", "meeting-points", "none"),
         default="geometry",
-        help="geometry: a joint turns only as far as its parts stay attached to its "
-        "parent's (default); none: every joint turns as the clip says",
+        help="geometry: a joint turns only as far as its parts do not lift off its "
+        "parent's; they may sink in or slide along (default); meeting-points: only as "
+        "far as the points where they meet stay together; none: every joint turns as "
+        "the clip says",
     )
 
 

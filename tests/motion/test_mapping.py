@@ -275,7 +275,7 @@ def test_mapping_file_round_trip_and_override(tmp_path) -> None:
         (
             '{"format": "usdrig-mapping", "version": 1, "joints": {}, '
             '"joint_limits": {"hips": "soft"}}',
-            "'soft' is not geometry or none",
+            "'soft' is not geometry, meeting-points or none",
         ),
         (
             '{"format": "usdrig-mapping", "version": 1, "joints": {}, "limbs": {}}',

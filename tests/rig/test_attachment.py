@@ -148,14 +148,19 @@ def dislocation(shared_data: Path, out: Path) -> dict:
     return rigeval(shared_data, out)["animation"]
 
 
-def test_joint_limits_keep_a_toy_together(shared_data: Path, tmp_path: Path) -> None:
+def test_meeting_point_limits_keep_a_toy_together(shared_data: Path, tmp_path: Path) -> None:
     """Kenney mini with the CMU walk: its T-pose arms, cuffs and shoes tore open
     (p95 dislocation 9.6 % of its height) when every joint turned as the clip
-    said; with the limits it meets the main job's targets."""
+    said; with the meeting-point limits it meets rigeval's dislocation targets."""
     model = shared_data / "meshes" / "kenney-mini" / "character-male-a.glb"
     walk = shared_data / "motion" / "clips" / "cmu_12_01_walk.bvh"
     free = rig(model, walk, output=tmp_path / "free.usdc", options=Options(joint_limits="none"))
-    held = rig(model, walk, output=tmp_path / "held.usdc")
+    held = rig(
+        model,
+        walk,
+        output=tmp_path / "held.usdc",
+        options=Options(joint_limits="meeting-points"),
+    )
     assert free.animated.retargeted.limited_joints == 0
     assert held.animated.retargeted.limited_joints > 0
     a_free = dislocation(shared_data, tmp_path / "free.usdc")
@@ -182,11 +187,43 @@ def test_joint_limits_keep_a_toy_together(shared_data: Path, tmp_path: Path) -> 
     assert worst <= 1.3 * tolerances.ATTACHMENT_TOLERANCE * rf.height
 
 
+def test_surface_limits_let_a_sunk_arm_swing(shared_data: Path, tmp_path: Path) -> None:
+    """The Quaternius platformer character with the CMU walk: its one-part
+    T-posed arms are sunk into its body. The meeting-point limits held them out
+    (fidelity angle 37.7 degrees, no chunk within 30); the default limits let
+    them hang and swing (measured 2.5 degrees, every chunk within 30), while no
+    part lifts off its parent by more than the tolerance (and the interpolation)
+    and rigeval's dislocation stays within its targets (measured p95 1.03 %)."""
+    model = shared_data / "meshes" / "quaternius-platformer" / "Character.glb"
+    gt = shared_data / "gt" / "quaternius-platformer__Character.gt.json"
+    walk = shared_data / "motion" / "clips" / "cmu_12_01_walk.bvh"
+    out = tmp_path / "walk.usdc"
+    res = rig(model, walk, output=out)
+    rep = rigeval(shared_data, out, gt, walk)
+    assert rep["fidelity"]["angle_median_deg"] <= 10.0
+    assert rep["fidelity"]["chunks_within_30deg"] >= 0.9
+    assert rep["animation"]["dislocation_median_pct"] <= 1.0
+    assert rep["animation"]["dislocation_p95_pct"] <= 3.0
+    an = res.animated
+    rf = an.rig_frame
+    w = np.moveaxis(an.retargeted.world_rotations, 0, 1)
+    worst = 0.0
+    for t in range(1, an.rig.n_joints):
+        pairs = rf.meeting[t]
+        if pairs is None:
+            continue
+        assert pairs.normal is not None
+        p = int(an.rig.joint_parents[t])
+        turn = np.swapaxes(w[p], -1, -2) @ w[t]
+        worst = max(worst, float(opening(turn, rf.pivots[t], pairs).max()))
+    assert worst <= 1.3 * tolerances.ATTACHMENT_TOLERANCE * rf.height
+
+
 def test_command_line_switches_the_limits_off(shared_data: Path, tmp_path: Path) -> None:
     model = shared_data / "meshes" / "kenney-mini" / "character-male-a.glb"
     walk = shared_data / "motion" / "clips" / "cmu_12_01_walk.bvh"
     lines = {}
-    for mode in ("geometry", "none"):
+    for mode in ("geometry", "meeting-points", "none"):
         out = tmp_path / f"{mode}.usda"
         run = subprocess.run(
             [
@@ -207,8 +244,12 @@ def test_command_line_switches_the_limits_off(shared_data: Path, tmp_path: Path)
         assert run.returncode == 0, run.stderr[-2000:]
         lines[mode] = run.stderr.strip().splitlines()[-1]
     assert " 0 held back by joint limits" in lines["none"]
-    held = int(lines["geometry"].split(" held back by joint limits")[0].rsplit(" ", 1)[-1])
-    assert held > 0
+
+    def held(mode: str) -> int:
+        return int(lines[mode].split(" held back by joint limits")[0].rsplit(" ", 1)[-1])
+
+    # The mini's arms sink into its body as they hang: only the meeting points hold them.
+    assert held("meeting-points") > held("geometry") >= 0
     bad = subprocess.run(
         [
             sys.executable,
@@ -230,26 +271,28 @@ def test_command_line_switches_the_limits_off(shared_data: Path, tmp_path: Path)
 
 def test_mapping_file_sets_limits_per_joint(shared_data: Path, tmp_path: Path) -> None:
     """--mapping-out lists the joints the limits held back; setting one to "none"
-    frees that joint alone, and "geometry" limits a joint under --joint-limits none."""
+    frees that joint alone, and "meeting-points" limits a joint under --joint-limits none."""
     model = shared_data / "meshes" / "kenney-mini" / "character-male-a.glb"
     walk = shared_data / "motion" / "clips" / "cmu_12_01_walk.bvh"
-    first = rig(model, walk, mapping_output=tmp_path / "map.json")
+    points = Options(joint_limits="meeting-points")
+    first = rig(model, walk, mapping_output=tmp_path / "map.json", options=points)
     names = first.animated.rig.joint_names
     held = [names[j] for j in first.animated.retargeted.held_back.tolist()]
     doc = json.loads((tmp_path / "map.json").read_text())
-    assert doc["joint_limits"] == {n: "geometry" for n in held} and len(held) > 1
+    assert doc["joint_limits"] == {n: "meeting-points" for n in held} and len(held) > 1
     # Passed back unchanged: the same animation.
-    same = rig(model, walk, mapping=tmp_path / "map.json")
+    same = rig(model, walk, mapping=tmp_path / "map.json", options=points)
     np.testing.assert_array_equal(
         same.animated.retargeted.animation.rotations, first.animated.retargeted.animation.rotations
     )
     freed = held[0]
     doc["joint_limits"][freed] = "none"
     (tmp_path / "edited.json").write_text(json.dumps(doc))
-    edited = rig(model, walk, mapping=tmp_path / "edited.json")
+    edited = rig(model, walk, mapping=tmp_path / "edited.json", options=points)
     now = [names[j] for j in edited.animated.retargeted.held_back.tolist()]
     assert freed not in now and set(now) <= set(held) and len(now) >= len(held) - 1
-    (tmp_path / "one.json").write_text(json.dumps({**doc, "joint_limits": {held[-1]: "geometry"}}))
+    one_limit = {**doc, "joint_limits": {held[-1]: "meeting-points"}}
+    (tmp_path / "one.json").write_text(json.dumps(one_limit))
     one = rig(model, walk, mapping=tmp_path / "one.json", options=Options(joint_limits="none"))
     assert [names[j] for j in one.animated.retargeted.held_back.tolist()] == [held[-1]]
 
@@ -263,7 +306,7 @@ def test_mapping_file_says_how_far_the_limits_held_each_joint_back(
     model = shared_data / "meshes" / "kenney-mini" / "character-male-a.glb"
     walk = shared_data / "motion" / "clips" / "cmu_12_01_walk.bvh"
     out = tmp_path / "map.json"
-    res = rig(model, walk, mapping_output=out)
+    res = rig(model, walk, mapping_output=out, options=Options(joint_limits="meeting-points"))
     doc = json.loads(out.read_text())
     assert set(doc["held_back"]) == set(doc["joint_limits"]) and doc["held_back"]
     rt = res.animated.retargeted
@@ -275,3 +318,50 @@ def test_mapping_file_says_how_far_the_limits_held_each_joint_back(
     # Joints not held back were cut by less than a degree's worth of rounding.
     free = [j for j in range(len(names)) if names[j] not in doc["held_back"]]
     assert all(rt.held_degrees[j] < 2.0 for j in free)
+
+
+def test_a_part_may_sink_or_slide_but_not_lift_off() -> None:
+    """A block arm flush against a body's +X face, its pivot on the face's top
+    edge: with the body's normals, hanging the arm down (its inner face sinks
+    into the body) and swinging it forward (the face slides down the body's
+    side) are free; lifting it up and away is held back to within the
+    tolerance. The same pairs without normals hold every one of the three."""
+    n = 7
+    g = np.linspace(-0.1, 0.1, n)
+    y, z = np.meshgrid(g + 0.1, g)
+    face = np.c_[np.zeros(n * n), y.ravel(), z.ravel()]  # the arm's inner face, x = 0
+    body = face - [0.0005, 0.0, 0.0]  # the body's face just inside
+    normal = np.tile([1.0, 0.0, 0.0], (n * n, 1))
+    surface = MeetingPairs(face, body, np.linalg.norm(face - body, axis=1), normal)
+    points = MeetingPairs(face, body, np.linalg.norm(face - body, axis=1))
+    pivot = [0.0, 0.2, 0.0]
+    down = swings([0.0, 0.0, 1.0], np.linspace(0.0, -80.0, 17))  # tip (+X) down, face into -X
+    forward = swings([1.0, 0.0, 0.0], np.linspace(0.0, 40.0, 9))  # about the face's normal
+    up = swings([0.0, 0.0, 1.0], np.linspace(0.0, 60.0, 13))  # the face's lower part lifts off
+    for turns in (down, forward):
+        out, kept = limit(turns, pivot, surface)
+        assert (kept == 1.0).all()
+        assert (opening(turns, np.asarray(pivot), surface) <= TOL + 1e-9).all()
+        _, kept = limit(turns, pivot, points)
+        assert kept[-1] < 0.5
+    out, kept = limit(up, pivot, surface)
+    assert kept[-1] < 0.5
+    assert (opening(out, np.asarray(pivot), surface) <= TOL + 1e-6).all()
+
+
+def test_normals_wound_inwards_are_turned_outwards() -> None:
+    body = box([-1.0, 0.0, -1.0], [1.0, 2.0, 1.0])
+    arm = box([1.0, 1.0, -0.2], [3.0, 1.4, 0.2])
+    pts = np.concatenate([body, arm])
+    joint = np.repeat([0, 1], [body.shape[0], arm.shape[0]])
+    outward = np.zeros_like(pts)
+    centre = np.where(joint[:, None] == 0, [0.0, 1.0, 0.0], [2.0, 1.2, 0.0])
+    rel = (pts - centre) / np.where(joint[:, None] == 0, [1.0, 1.0, 1.0], [1.0, 0.2, 0.2])
+    ax = np.abs(rel).argmax(axis=1)
+    outward[np.arange(pts.shape[0]), ax] = np.sign(rel[np.arange(pts.shape[0]), ax])
+    parents = np.array([-1, 0])
+    right = meeting_pairs(pts, joint, parents, 0.05, 1.0, normals=outward)[1]
+    wrong = meeting_pairs(pts, joint, parents, 0.05, 1.0, normals=-outward)[1]
+    assert right is not None and wrong is not None
+    np.testing.assert_array_equal(right.normal, wrong.normal)
+    np.testing.assert_allclose(right.normal, np.tile([1.0, 0.0, 0.0], (right.normal.shape[0], 1)))

@@ -39,6 +39,8 @@ class Animated:
     mapping_pose: int = -1  # the clip pose the mapping compared positions in (-1: rest)
     warnings: tuple[str, ...] = ()
     timings: dict = field(default_factory=dict)
+    # Per rig joint, the joint-limit rule it took (a JOINT_LIMIT_MODES value).
+    limit_modes: tuple[str, ...] = ()
 
 
 def mapping_root(
@@ -212,7 +214,13 @@ def animate(
     hips = motion_map_tree(motion, frame, joints).positions[0]
     root = mapping_root(details.rig, areas, as_rigged.positions, hips, as_rigged.grounded)
     rig = reroot(details.rig, root, areas, centroids)
-    rf = rig_frame(rig, centroids, areas, details.samples, details.graph.epsilon_abs)
+    rf = rig_frame(
+        rig,
+        centroids,
+        areas,
+        details.samples,
+        details.graph.epsilon_abs,
+    )
     target = rig_map_tree(rig, rf)
     low_of_joint, low_parents = low_resolution_tree(rig, details.low.labels)
     comps = [np.flatnonzero(rig.component_joint == j) for j in range(rig.n_joints)]
@@ -273,6 +281,17 @@ def animate(
         warnings.extend(f"{os.fspath(mapping_file)}: {n}" for n in mapping.notes)
     t["mapping"] = time.perf_counter() - t0
     t0 = time.perf_counter()
+    # Each joint's rule: the mapping file's, else joint_limits. The meeting pairs
+    # carry the parent's normals (lifting off opens them); "meeting-points" drops
+    # them (the two points drifting apart opens them).
+    modes = tuple(per_joint.get(n, joint_limits) for n in target.names)
+    rf = replace(
+        rf,
+        meeting=tuple(
+            replace(mp, normal=None) if mp is not None and m == "meeting-points" else mp
+            for mp, m in zip(rf.meeting, modes, strict=True)
+        ),
+    )
     result = retarget(
         rig,
         rf,
@@ -282,7 +301,9 @@ def animate(
         joints,
         root_motion=root_motion,
         joint_limits=joint_limits,
-        limited=[per_joint.get(n, joint_limits) == "geometry" for n in target.names],
+        limited=[m != "none" for m in modes],
     )
     t["retarget"] = time.perf_counter() - t0
-    return Animated(rig, mapping, frame, rf, result, joints, mapping_pose, tuple(warnings), t)
+    return Animated(
+        rig, mapping, frame, rf, result, joints, mapping_pose, tuple(warnings), t, modes
+    )

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from usdrig.errors import InputError
 from usdrig.motion.mapping import JointMapping
+from usdrig.motion.retarget import JOINT_LIMIT_MODES
 
 __all__ = [
     "MAPPING_FORMAT",
@@ -36,11 +37,13 @@ def mapping_to_json(
     motion: str = "",
     limited: tuple[str, ...] = (),
     held: dict[str, tuple[float, float]] | None = None,
+    modes: dict[str, str] | None = None,
 ) -> str:
     """The mapping as JSON a person can read and edit (sorted keys, one joint per line).
 
     *limited* names the joints the joint limits held back; the file lists them
-    under ``"joint_limits"`` as ``"geometry"``, for a person to set to ``"none"``.
+    under ``"joint_limits"`` with the rule that held them (*modes*: {joint: rule},
+    ``"geometry"`` where not given), for a person to set to ``"none"``.
     *held* says by how much: {joint: (the most degrees cut from its turn, the
     share of frames cut)}, listed under ``"held_back"`` (information only).
     """
@@ -50,8 +53,9 @@ def mapping_to_json(
         "model": model,
         "motion": motion,
         "about": 'joints: rig joint -> animation joint that drives it ("" = follows its '
-        "parent). joint_limits: rig joint -> geometry (turns only as far as its parts "
-        "stay attached) or none (turns as the clip says); listed: the joints the limits "
+        "parent). joint_limits: rig joint -> geometry (turns only as far as its parts do "
+        "not lift off its parent's), meeting-points (only as far as the points where they "
+        "meet stay together) or none (turns as the clip says); listed: the joints the limits "
         "held back, unlisted joints take --joint-limits; held_back says by how much (the "
         "most degrees the limits cut from the joint's turn, the share of frames they cut). "
         "Edit a value and pass the file back with --mapping. limbs: each rig branch (by "
@@ -59,7 +63,7 @@ def mapping_to_json(
         "ones with their costs (alternatives); put an alternative's motion_leaf in "
         "motion_leaf to map that limb onto it.",
         "joints": {r: s for r, s in zip(mapping.rig_joints, mapping.source_names, strict=True)},
-        "joint_limits": {r: "geometry" for r in limited},
+        "joint_limits": {r: (modes or {}).get(r, "geometry") for r in limited},
         "held_back": {
             r: {"max_degrees": round(d, 2), "frames": round(share, 4)}
             for r, (d, share) in (held or {}).items()
@@ -85,7 +89,7 @@ class MappingFile:
     """What a mapping file says, checked against both skeletons."""
 
     joints: dict[str, str]  # rig joint -> animation joint that drives it, "" = none
-    joint_limits: dict[str, str]  # rig joint -> "geometry" or "none" (may be empty)
+    joint_limits: dict[str, str]  # rig joint -> a JOINT_LIMIT_MODES value (may be empty)
     limbs: dict[str, str] = field(default_factory=dict)  # rig leaf -> animation leaf
 
 
@@ -146,17 +150,18 @@ def read_mapping_file(
     limits = doc.get("joint_limits", {})
     if not isinstance(limits, dict):
         raise InputError(
-            '"joint_limits" must be an object {rig joint: "geometry" or "none"}', file=p
+            '"joint_limits" must be an object {rig joint: "geometry", "meeting-points" or "none"}',
+            file=p,
         )
     for r, mode in limits.items():
         if r not in rig_set:
             raise _unknown_rig_joint(p, "joint_limits", r, rig_joints)
-        if mode not in ("geometry", "none"):
+        if mode not in JOINT_LIMIT_MODES:
             raise InputError(
-                f"joint limit {mode!r} is not geometry or none",
+                f"joint limit {mode!r} is not geometry, meeting-points or none",
                 file=p,
                 where=f'"joint_limits" / {r!r}',
-                hint='use "geometry" or "none"',
+                hint='use "geometry", "meeting-points" or "none"',
             )
     limbs: dict[str, str] = {}
     entries = doc.get("limbs", [])

@@ -26,7 +26,9 @@ head) take the clip joint's rotation change alone, R_t(f) = D_s(f), keeping
 the model's own upright posture. Joints without a source keep their rest
 orientation relative to their parent. With ``joint_limits="geometry"`` (the
 default) a driven joint's turn relative to its parent is then scaled down
-until its parts still meet the parent's (:mod:`usdrig.rig.attachment`).
+until its parts do not lift off the parent's (they may sink in or slide
+along them); with ``"meeting-points"`` until the points where they meet stay
+together (:mod:`usdrig.rig.attachment`).
 Every non-root joint stays at its rest offset from its parent (rigid parts do
 not stretch), so children stay attached where their parts meet the parent's.
 The root's translation is the travel of its source joint (horizontally since
@@ -59,7 +61,7 @@ from usdrig.rig.attachment import limit_rotations
 from usdrig.rig.rigged import Rig, rest_translations
 
 ROOT_MOTION_MODES = ("full", "in-place", "none")
-JOINT_LIMIT_MODES = ("geometry", "none")
+JOINT_LIMIT_MODES = ("geometry", "meeting-points", "none")
 # Wahba's problem is regularised towards "no correction" with this weight per
 # bone vector, so that two nearly parallel vectors (a hip's two legs) do not
 # leave the twist about them to noise.
@@ -155,8 +157,10 @@ def retarget(
     motion_joints : (N,) int
         The clip joints the mapping's motion joints are (:func:`motion_subtree`).
     root_motion : "full", "in-place" or "none"
-    joint_limits : "geometry" (every joint turns only as far as its parts stay
-        attached, :mod:`usdrig.rig.attachment`) or "none"
+    joint_limits : "geometry" (every joint turns only as far as its parts do not
+        lift off its parent's, :mod:`usdrig.rig.attachment`), "meeting-points"
+        (as far as the points where they meet stay together: its meeting pairs
+        without normals, :func:`usdrig.motion.animate.animate` drops them) or "none"
     limited : (K,) bool, optional
         Per joint, whether the limits apply; overrides *joint_limits*.
 
@@ -173,7 +177,7 @@ def retarget(
     # Which joints the limits apply to: all (geometry) or none, unless *limited*
     # says per joint (a mapping file's "joint_limits").
     if limited is None:
-        limited = [joint_limits == "geometry"] * rig.n_joints
+        limited = [joint_limits != "none"] * rig.n_joints
     elif len(limited) != rig.n_joints:
         raise ValueError(f"limited must have one entry per joint ({rig.n_joints})")
     if len(rig_frame_.meeting) != rig.n_joints:

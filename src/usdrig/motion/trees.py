@@ -114,7 +114,7 @@ def rig_frame(
     areas : (C,) component surface areas
     samples : the surface samples; with them, each joint's meeting pairs with
         its parent (joint limits), pairs within *contact* (model units) of the
-        closest one
+        closest one, with the parent's surface normals at its samples
     """
     m = model_to_canonical(rig.model.scene.up_axis)
     pts = rig.model.scene.points[np.unique(rig.model.scene.triangles)] @ m.T
@@ -144,6 +144,7 @@ def rig_frame(
             rig.joint_parents,
             contact,
             tolerances.ATTACHMENT_REACH * height,
+            normals=samples.normals @ m.T,
         )
     return RigFrame(
         to_canonical=m,

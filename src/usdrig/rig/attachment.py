@@ -15,8 +15,21 @@ joint about its pivot p moves a child sample c to ``p + R (c - p)``; the pair
 that open least (the ``ATTACHMENT_QUANTILE`` quantile) open by at most
 ``ATTACHMENT_TOLERANCE`` of the model's height: a hinge on the contact keeps
 the pairs on its axis closed, a swing about a point away from every contact
-opens them all. A part sliding over its parent (a twist about a sleeve's axis)
-opens its pairs too: the pairs are material points, as in ``rigeval.py``.
+opens them all.
+
+What opens, by default, is what a viewer sees open: the child's point lifting
+off the parent's surface, measured along the parent's outward normal at q,
+``n.(p + R (c - p) - q)`` beyond where it was at rest. A point that sinks into
+the parent or slides along its surface hides or stays on it. The reason is
+the toys: a T-posed arm set flush against a torso's side, or sunk into it,
+hangs down by turning about its shoulder, and its inner face then slides down
+the torso's side or sinks into it; nothing comes apart, yet every meeting
+point drifts from its partner, so counting material points held those arms
+out at 60 degrees (docs/mapping.md has the measurements). Where the normals
+are not known (vertex samples) or with ``normals=None`` the pairs are material
+points, as in ``rigeval.py``: the distance between the two, ``|p + R (c - p)
+- q| - |c - q|``, opens, and a part sliding over its parent (a twist about a
+sleeve's axis) opens its pairs too.
 
 :func:`limit_rotations` scales each frame's turn (its rotation angle, the axis
 kept) down to the largest fraction in [0, 1] that holds, in closed form.
@@ -45,6 +58,8 @@ class MeetingPairs:
     child: np.ndarray  # (n, 3) samples of the joint's parts
     parent: np.ndarray  # (n, 3) the nearest sample of the parent's parts to each
     rest: np.ndarray  # (n,) their distance at rest
+    # (n, 3) the parent's outward unit normal at each parent sample (0: unknown)
+    normal: np.ndarray | None = None
 
 
 def meeting_pairs(
@@ -54,6 +69,7 @@ def meeting_pairs(
     contact: float,
     reach: float,
     max_pairs: int | None = None,
+    normals: np.ndarray | None = None,
 ) -> tuple[MeetingPairs | None, ...]:
     """Meeting pairs of every joint with its parent (None: the root, or nothing within *reach*).
 
@@ -65,6 +81,9 @@ def meeting_pairs(
     contact : the contact distance: a pair is kept if within the closest pair's distance plus this
     reach : parts farther apart than this have nothing to hold
     max_pairs : at most this many pairs per joint, evenly spread over the kept ones
+    normals : (S, 3) the samples' unit normals (0 for vertex samples); with them a
+        pair holds while the child's point does not lift off the parent's surface
+        (it may sink in or slide along it), see :func:`limit_rotations`
     """
     if max_pairs is None:
         max_pairs = tolerances.ATTACHMENT_PAIRS
@@ -74,6 +93,7 @@ def meeting_pairs(
     mine = [order[bounds[j] : bounds[j + 1]] for j in range(k)]
     out: list[MeetingPairs | None] = []
     trees: dict[int, cKDTree] = {}
+    outward: dict[int, np.ndarray] = {}
     for j in range(k):
         p = int(parents[j])
         if p < 0 or mine[j].size == 0 or mine[p].size == 0:
@@ -90,7 +110,12 @@ def meeting_pairs(
         keep = np.flatnonzero(d <= gap + contact)
         if keep.size > max_pairs:
             keep = keep[np.linspace(0, keep.size - 1, max_pairs).round().astype(np.int64)]
-        out.append(MeetingPairs(c[keep], points[mine[p]][i[keep]], d[keep]))
+        nq = None
+        if normals is not None:
+            if p not in outward:
+                outward[p] = _outward(points[mine[p]], normals[mine[p]])
+            nq = outward[p][i[keep]]
+        out.append(MeetingPairs(c[keep], points[mine[p]][i[keep]], d[keep], nq))
     return tuple(out)
 
 
@@ -98,10 +123,20 @@ def opening(rotations: np.ndarray, pivot: np.ndarray, pairs: MeetingPairs) -> np
     """(F,) how far the meeting pairs open under each turn: the ATTACHMENT_QUANTILE quantile.
 
     rotations : (F, 3, 3) the joint's turn relative to its parent (identity at rest)
+
+    A pair with the parent's normal opens by how far its child point lifts off
+    the parent's surface (beyond where it was at rest), one without by how
+    much farther apart its two points are than at rest.
     """
     rel = pairs.child - pivot  # (n, 3)
     moved = rotations @ rel.T  # (F, 3, n)
-    gap = np.linalg.norm(moved + (pivot - pairs.parent).T[None], axis=1) - pairs.rest  # (F, n)
+    off = moved + (pivot - pairs.parent).T[None]  # (F, 3, n): child point minus parent point
+    gap = np.linalg.norm(off, axis=1) - pairs.rest  # (F, n)
+    if pairs.normal is not None:
+        known = np.einsum("ni,ni->n", pairs.normal, pairs.normal) > 0.5
+        s0 = np.einsum("ni,ni->n", pairs.normal, pairs.child - pairs.parent)
+        lift = np.einsum("fin,ni->fn", off, pairs.normal) - np.maximum(s0, 0.0)
+        gap = np.where(known[None], lift, gap)
     kth = _pairs_to_hold(gap.shape[1]) - 1
     return np.partition(gap, kth, axis=1)[:, kth]
 
@@ -136,7 +171,10 @@ def limit_rotations(
     where it stops holding is where ``sin(x - d) = (h - C) / R`` first comes after
     x = 0 (never, if the right side is below -1). The turn holds while at least
     ``m`` pairs do (m from ATTACHMENT_QUANTILE), so it may go as far as the m-th
-    largest of those first angles; a limited turn takes _MARGIN of it.
+    largest of those first angles; a limited turn takes _MARGIN of it. A pair
+    with the parent's normal n holds while its child point does not lift off:
+    the same form with ``b = -n`` and ``h = min(s0, 0) - tolerance``
+    (:func:`_constraints`).
 
     With ``stride`` > 1 the angle allowed is found at every stride-th frame
     (and the last) and interpolated between: a clip's turns change little from
@@ -148,11 +186,10 @@ def limit_rotations(
     if f == 0:
         return child, keep
     a = pairs.child - pivot  # (n, 3)
-    b = pairs.parent - pivot
     n = a.shape[0]
     need = _pairs_to_hold(n)
-    aa, ab, bb = (np.einsum("ni,ni->n", x, y) for x, y in ((a, a), (a, b), (b, b)))
-    reach = (pairs.rest + tolerance) ** 2
+    b, norms, h = _constraints(a, pairs, pivot, tolerance)
+    aa, ab = np.einsum("ni,ni->n", a, a), np.einsum("ni,ni->n", a, b)
     # A pair at distance |a| from the pivot moves by at most 2 |a| sin(x / 2) under a
     # turn by x: turns smaller than the need-th largest such safe angle hold
     # whatever their axis, and are told apart by their trace alone.
@@ -169,7 +206,6 @@ def limit_rotations(
     # Pair i holds while b.(R a) >= (|a|^2 + |b|^2 - (rest + tolerance)^2) / 2, and
     # b.(R a) = sum_jk R_jk b_j a_k: one matrix product checks every turn.
     outer = np.ascontiguousarray((b[:, :, None] * a[:, None, :]).reshape(n, 9).T)
-    norms = 0.5 * (aa + bb - reach)
     turn = turns[maybe]
     held = turn.reshape(-1, 9) @ outer >= norms
     fails = held.sum(axis=1) < need
@@ -181,7 +217,7 @@ def limit_rotations(
     # The per-pair angles in float32: a millionth of a radian is plenty.
     big_a = (k @ np.cross(a, b).T).astype(np.float32)  # (B, n)
     big_c = ((k @ a.T) * (k @ b.T) - ab).astype(np.float32)
-    h = (0.5 * (pairs.rest**2 - reach)).astype(np.float32)
+    h = h.astype(np.float32)
     r = np.sqrt(big_a * big_a + big_c * big_c)
     d = np.arctan2(big_c, big_a)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -204,6 +240,50 @@ def limit_rotations(
     out = child.copy()
     out[lim] = mul33(parent[lim], _scaled(turns[lim], theta[lim], keep[lim]))
     return out, keep
+
+
+def _outward(points: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """A joint's sample normals, flipped if most point towards its parts' centre.
+
+    Triangle winding gives a normal's sign; a mesh wound the other way round
+    would otherwise let its children lift off it and hold them back from
+    sinking in. Vertex samples (zero normals) stay zero: their pairs keep the
+    distance rule.
+    """
+    side = np.einsum("ni,ni->n", points - points.mean(axis=0), normals)
+    return -normals if np.count_nonzero(side < 0.0) > np.count_nonzero(side > 0.0) else normals
+
+
+def _constraints(
+    a: np.ndarray, pairs: MeetingPairs, pivot: np.ndarray, tolerance: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each pair's constraint ``b.(R a) >= norm``, and h of its closed form.
+
+    A pair holds while its distance stays within ``rest + tolerance``:
+    ``b = q - p``, ``norm = (|a|^2 + |b|^2 - (rest + tolerance)^2) / 2``,
+    ``h = (rest^2 - (rest + tolerance)^2) / 2``. With the parent's outward
+    normal n at q known, only separation counts: the child point may sink into
+    the parent or slide along it, but not rise out of it by more than
+    *tolerance* (beyond where it was at rest, if outside): ``n.(p + R a - q) <=
+    max(s0, 0) + tolerance`` with ``s0 = n.(c - q)``, that is ``b = -n``,
+    ``norm = -(n.(q - p) + max(s0, 0) + tolerance)``, ``h = min(s0, 0) - tolerance``.
+    """
+    b = pairs.parent - pivot
+    reach = (pairs.rest + tolerance) ** 2
+    norms = 0.5 * (np.einsum("ni,ni->n", a, a) + np.einsum("ni,ni->n", b, b) - reach)
+    h = 0.5 * (pairs.rest**2 - reach)
+    if pairs.normal is not None:
+        nq = pairs.normal
+        s0 = np.einsum("ni,ni->n", nq, pairs.child - pairs.parent)
+        known = np.einsum("ni,ni->n", nq, nq) > 0.5
+        b = np.where(known[:, None], -nq, b)
+        norms = np.where(
+            known,
+            -(np.einsum("ni,ni->n", nq, pairs.parent - pivot) + np.maximum(s0, 0) + tolerance),
+            norms,
+        )
+        h = np.where(known, np.minimum(s0, 0.0) - tolerance, h)
+    return b, norms, h
 
 
 def _scaled(turns: np.ndarray, theta: np.ndarray, frac: np.ndarray) -> np.ndarray:
