@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Image", "Look", "Material", "TextureRef"]
+__all__ = ["Image", "Look", "Material", "TextureRef", "UsdLook", "UsdPrimvar", "UsdTexture"]
 
 WRAPS = ("repeat", "clamp", "mirror")  # the UsdUVTexture wrap tokens
 
@@ -99,3 +99,61 @@ class Look:
             raise ValueError("Look.prim_uv must be (M, number of UV sets)")
         if (self.colors is None) != (self.prim_color is None):
             raise ValueError("Look.colors and Look.prim_color go together")
+
+
+# --------------------------------------------------------------------------
+# USD input: the networks as they are, not translated
+
+
+@dataclass(frozen=True)
+class UsdTexture:
+    """An asset file a copied network refers to, as the USD reader found it."""
+
+    source: str  # the asset path as the flattened input has it (anchored to its layer)
+    name: str  # a file-name stem from the resolved path
+    extension: str  # ".png", ".jpg", ... from the resolved path ("" if none)
+    data: bytes | None = field(default=None, repr=False)  # None: missing, refused or UDIM
+
+
+@dataclass(frozen=True)
+class UsdPrimvar:
+    """One primvar the networks read (``st`` and every reader's ``varname``), over the scene.
+
+    ``interpolation[m]`` is the interpolation prim ``m`` authors ("" where it
+    has none); its values are in the array of that kind, rows of other prims
+    being zero: ``vertex`` and ``varying`` in ``points`` (P, k) by scene
+    point, ``faceVarying`` in ``corners`` (T, 3, k) by scene triangle corner,
+    ``uniform`` in ``faces`` (T, k) by scene triangle, ``constant`` in
+    ``constants[m]`` (k,). Indexed primvars arrive flattened.
+    """
+
+    name: str  # without the "primvars:" namespace
+    type_name: str  # Sdf value type of the array, e.g. "texCoord2f[]"
+    element_size: int
+    interpolation: tuple[str, ...]  # (M,)
+    points: np.ndarray | None = None
+    corners: np.ndarray | None = None
+    faces: np.ndarray | None = None
+    constants: dict[int, np.ndarray] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class UsdLook:
+    """A USD input's bound materials, their per-triangle bindings and the primvars they read.
+
+    ``layer`` is the text of a layer holding every bound Material, copied
+    whole from the flattened input, at ``/Looks/<names[i]>``.
+    ``tri_material`` (T, 2) is the material index each scene triangle is bound
+    to for the ``full`` and the ``preview`` purpose (as
+    ``UsdShade.MaterialBindingAPI.ComputeBoundMaterial`` resolves them on the
+    prim or its ``materialBind`` GeomSubset), -1 for none.
+    """
+
+    layer: str
+    names: tuple[str, ...]  # (N,) output prim names, valid and unique
+    sources: tuple[str, ...]  # (N,) the Materials' paths on the input stage
+    tri_material: np.ndarray  # (T, 2) int64
+    primvars: tuple[UsdPrimvar, ...] = ()
+    textures: tuple[UsdTexture, ...] = ()
+    double_sided: np.ndarray | None = None  # (M,) bool, the prims' doubleSided
+    warnings: tuple[str, ...] = ()

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from usdrig.io.look import Look
+from usdrig.io.look import Look, UsdLook
 
 
 @dataclass(frozen=True)
@@ -58,6 +58,9 @@ class Scene:
     # Materials, textures, UV sets and vertex colours (glTF input), None where
     # the reader keeps none (``usdrig.io.look``).
     look: Look | None = None
+    # A USD input's bound Material networks, per-triangle bindings and the
+    # primvars they read (``usdrig.io.look.UsdLook``), None for other inputs.
+    usd_look: UsdLook | None = None
 
     def __post_init__(self) -> None:
         p, t = self.points, self.triangles

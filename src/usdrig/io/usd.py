@@ -67,7 +67,7 @@ from pxr import Sdf, Tf, Usd, UsdGeom, UsdShade, UsdSkel
 from usdrig.errors import UsdInputError
 from usdrig.io.options import DEFAULT_READ, ReadOptions
 from usdrig.io.scene import PrimInfo, Scene
-from usdrig.io.usd_look import _materials_and_colors, _texture_warnings
+from usdrig.io.usd_look import _materials_and_colors, _texture_warnings, read_usd_look
 from usdrig.io.usd_mesh import _Notes, _read_mesh, triangulate
 from usdrig.io.usd_open import (
     _DEFAULT,
@@ -195,6 +195,9 @@ def _read_stage(
 
     materials, colors = _materials_and_colors(kept)
     _texture_warnings(survey.textures, warnings)
+    usd_look = read_usd_look(stage, kept, parts, read.confine) if read.look else None
+    if usd_look is not None:
+        warnings.extend(usd_look.warnings)
 
     offsets = np.cumsum([0] + [p.points.shape[0] for p in parts])
     points = np.concatenate([p.points for p in parts])
@@ -243,6 +246,7 @@ def _read_stage(
         format=fmt,
         warnings=tuple(warnings),
         info=info,
+        usd_look=usd_look,
     )
 
 

@@ -27,6 +27,10 @@ _BIND_PLACEMENT_TOL = 1e-6
 class _Part:
     points: np.ndarray  # (P, 3) float64 world
     triangles: np.ndarray  # (T, 3) int64 into points
+    face: np.ndarray  # (T,) int64 the face each triangle came from
+    corner: np.ndarray  # (T, 3) int64 the face-vertex (faceVarying element) of each corner
+    n_faces: int  # faces of the prim (uniform primvars have one value each)
+    n_face_vertices: int  # face vertices of the prim (faceVarying primvars have one value each)
 
 
 class _Notes:
@@ -168,8 +172,15 @@ def _read_mesh(
 
     left = mesh.GetOrientationAttr().Get(_DEFAULT) == UsdGeom.Tokens.leftHanded
     mirrored = bool(np.linalg.det(matrix[:3, :3]) < 0)
-    triangles, _ = triangulate(counts, indices, keep=keep, flip=left != mirrored)
-    return _Part(points=world, triangles=triangles)
+    corner, face = _fan(counts, keep=keep, flip=left != mirrored)
+    return _Part(
+        points=world,
+        triangles=indices[corner],
+        face=face,
+        corner=corner,
+        n_faces=counts.size,
+        n_face_vertices=indices.size,
+    )
 
 
 def _note_sampled_xforms(prim: Usd.Prim, notes: _Notes) -> None:
@@ -224,8 +235,16 @@ def triangulate(
     face : (T,) int64
         The face each triangle came from.
     """
-    counts = np.asarray(counts, dtype=np.int64).reshape(-1)
+    corner, face = _fan(counts, keep=keep, flip=flip)
     indices = np.asarray(indices, dtype=np.int64).reshape(-1)
+    return indices[corner], face
+
+
+def _fan(
+    counts: np.ndarray, *, keep: np.ndarray | None = None, flip: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
+    """(T, 3) face-vertex index of each fan triangle's corners and (T,) its face."""
+    counts = np.asarray(counts, dtype=np.int64).reshape(-1)
     per_face = np.maximum(counts - 2, 0)
     if keep is not None:
         per_face = np.where(keep, per_face, 0)
@@ -234,7 +253,7 @@ def triangulate(
     first_tri = np.cumsum(per_face) - per_face  # (F,) first triangle of each face
     j = np.arange(face.size, dtype=np.int64) - first_tri[face]
     s = starts[face]
-    a, b, c = indices[s], indices[s + j + 1], indices[s + j + 2]
+    a, b, c = s, s + j + 1, s + j + 2
     if flip:
         b, c = c, b
     return np.stack([a, b, c], axis=1), face
