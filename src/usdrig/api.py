@@ -84,8 +84,7 @@ from usdrig.preview import preview_stage as preview
 from usdrig.rig.build import RigOptions, RigResult, rig_model
 from usdrig.rig.components import MODES, split
 from usdrig.rig.rigged import Rig
-from usdrig.usd.look import texture_files
-from usdrig.usd.rig_stage import rig_to_stage
+from usdrig.usd.rig_stage import rig_to_stage, scene_texture_files
 from usdrig.usd.stage import check_output_path, save_stage, texture_folder, write_text_atomic
 
 __all__ = [
@@ -331,7 +330,7 @@ def rig(
         warnings.extend(_hooks.run(_hooks.POST_RIG, details, context, timings))
 
     # 3. Stage. Its textures are referred to in OUT_textures/ beside OUT ("textures/"
-    # without an output: usdrig.usd.look.texture_files gives their bytes).
+    # without an output: usdrig.usd.rig_stage.scene_texture_files gives their bytes).
     folder = texture_folder(target) if target is not None else "textures"
     t0 = time.perf_counter()
     if as_layer:
@@ -355,7 +354,7 @@ def rig(
     # 4. Validate, write.
     if validate:
         t0 = time.perf_counter()
-        if not as_layer and scene.look is not None:
+        if not as_layer and (scene.look is not None or scene.usd_look is not None):
             # USD warns on stderr about every texture it cannot resolve yet;
             # those the write puts in place are dropped, others are warnings.
             trapped: list[str] = []
@@ -370,8 +369,7 @@ def rig(
         warnings.extend(f"USD validation: {f.one_line()}" for f in findings)
     if target is not None:
         t0 = time.perf_counter()
-        look = scene.look if not as_layer else None
-        save_stage(stage, target, texture_files(look, folder) if look is not None else None)
+        save_stage(stage, target, None if as_layer else scene_texture_files(scene, folder))
         timings["write"] = time.perf_counter() - t0
         say(f"wrote {target}")
     if map_target is not None and animated is not None:

@@ -350,12 +350,19 @@ def asset_attributes(layer: Sdf.Layer) -> list[Sdf.AttributeSpec]:
 def _textures(
     layer: Sdf.Layer, confine: Sequence[str], warnings: list[str]
 ) -> tuple[UsdTexture, ...]:
-    """Every asset file the networks use, read where found (and inside *confine*)."""
+    """Every file an asset-valued shader input names, read where found (and inside *confine*).
+
+    A file that is not read (missing, unreadable, outside *confine*, or a
+    ``<UDIM>`` set) has ``data`` None: the writer leaves that input without a
+    file, as the glTF path leaves out a missing image, so that the output
+    refers to nothing it cannot resolve.
+    """
     resolver = Ar.GetResolver()
     found: dict[str, UsdTexture] = {}
-    refused: list[str] = []
-    udim: list[str] = []
+    unread: dict[str, list[str]] = {"missing": [], "outside the confining folders": [], "UDIM": []}
     for attr in asset_attributes(layer):
+        if not attr.name.startswith("inputs:"):
+            continue  # info:*:sourceAsset and the like define shaders; kept as they are
         for asset in _asset_values(attr):
             path = asset.path
             if not path or path in found:
@@ -363,26 +370,27 @@ def _textures(
             data = None
             resolved = "" if "<UDIM>" in path else str(resolver.Resolve(path))
             if "<UDIM>" in path:
-                udim.append(path)
+                unread["UDIM"].append(path)
             elif resolved and confine and not inside(_outer(resolved), confine):
-                refused.append(resolved)
-            elif resolved:
-                data = _read_asset(resolver, resolved)
+                unread["outside the confining folders"].append(resolved)
+            else:
+                data = _read_asset(resolver, resolved) if resolved else None
+                if data is None:
+                    unread["missing"].append(path)
             inner = resolved or path
             if Ar.IsPackageRelativePath(inner):
                 inner = Ar.SplitPackageRelativePathInner(inner)[1]
             leaf = PurePosixPath(inner.replace("\\", "/")).name
             stem, ext = os.path.splitext(leaf)
             found[path] = UsdTexture(source=path, name=stem, extension=ext, data=data)
-    if refused:
+    # Missing files have their warning already (_texture_warnings); the others are said here.
+    kinds = [(k, v) for k, v in unread.items() if v and k != "missing"]
+    if kinds:
+        counts = ", ".join(f"{len(v)} {k}" for k, v in kinds)
         warnings.append(
-            f"{len(refused)} texture files lie outside the confining folders and were not read "
-            f"(first: {refused[0]}); the output refers to them where they are"
-        )
-    if udim:
-        warnings.append(
-            f"{len(udim)} UDIM texture sets are referred to where they are, not copied "
-            f"(first: @{udim[0]}@)"
+            f"{sum(len(v) for _, v in kinds)} texture files of the materials were not read "
+            f"({counts}; first: @{kinds[0][1][0]}@); the output's shader inputs that name them "
+            "are left without a file"
         )
     return tuple(found.values())
 

@@ -45,11 +45,13 @@ import numpy as np
 from pxr import Kind, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 from usdrig.core.names import unique_identifiers, valid_identifier
+from usdrig.io.scene import Scene
 from usdrig.motion.animation import RigAnimation
 from usdrig.rig.rigged import Rig, rest_translations
 from usdrig.usd import schema
 from usdrig.usd import skel as usdskel
 from usdrig.usd.look import author_materials, mesh_look, texture_files
+from usdrig.usd.look_usd import author_usd_materials, usd_mesh_look, usd_texture_files
 from usdrig.usd.stage import (
     StageSettings,
     check_output_path,
@@ -58,7 +60,7 @@ from usdrig.usd.stage import (
     texture_folder,
 )
 
-__all__ = ["mesh_names", "rig_to_stage", "write_rig"]
+__all__ = ["mesh_names", "rig_to_stage", "scene_texture_files", "write_rig"]
 
 SOURCE_JOINTS_ATTR = schema.SOURCE_JOINTS  # declared by UsdrigSkeletonMappingAPI
 SOURCE_PRIM_ATTR = "usdrig:sourcePrim"
@@ -266,14 +268,18 @@ def _author_meshes(
     skel_path: str,
     rig: Rig,
     material_paths: list[Sdf.Path] | None = None,
+    usd_material_paths: list[Sdf.Path] | None = None,
 ) -> None:
     """Write one Mesh spec per prim with triangles under *geom_path* (Sdf only).
 
     With the scene's look, each Mesh also gets its UV sets, vertex colours and
-    material binding (``usdrig.usd.look.mesh_look``) to *material_paths*.
+    material binding (``usdrig.usd.look.mesh_look``) to *material_paths*; with
+    a USD input's look, its primvars and bindings
+    (``usdrig.usd.look_usd.usd_mesh_look``) to *usd_material_paths*.
     """
     scene = rig.model.scene
     look = scene.look if material_paths is not None else None
+    usd_look = scene.usd_look if usd_material_paths is not None else None
     prims = scene.prims
     arr = _mesh_arrays(rig)
     names = mesh_names(prims.paths)
@@ -333,6 +339,15 @@ def _author_meshes(
             if look is not None:
                 mesh_look(
                     layer.GetPrimAtPath(path), look, i, arr.vert_point[v0:v1], material_paths or []
+                )
+            if usd_look is not None:
+                usd_mesh_look(
+                    layer.GetPrimAtPath(path),
+                    usd_look,
+                    i,
+                    arr.tri_order[t0:t1],
+                    arr.vert_point[v0:v1],
+                    usd_material_paths or [],
                 )
 
 
@@ -412,11 +427,29 @@ def rig_to_stage(
         author_rig_animation(stage, skel, skel_path, joints, animation, rest_t)
 
     # 4. Materials, then geometry: one Mesh per source prim, bound to the Skeleton.
-    material_paths = None
+    material_paths = usd_paths = None
     if scene.look is not None:
         material_paths = author_materials(stage, root, scene.look, texture_folder)
-    _author_meshes(stage.GetRootLayer(), f"{root}/Geometry", skel_path, rig, material_paths)
+    if scene.usd_look is not None:
+        usd_paths = author_usd_materials(stage.GetRootLayer(), root, scene.usd_look, texture_folder)
+    _author_meshes(
+        stage.GetRootLayer(), f"{root}/Geometry", skel_path, rig, material_paths, usd_paths
+    )
     return stage
+
+
+def scene_texture_files(scene: Scene, folder: str) -> dict[str, bytes] | None:
+    """``{stage-relative path: bytes}`` of the textures the scene's look refers to, or None.
+
+    The files :func:`rig_to_stage` refers to in *folder* (its ``texture_folder``):
+    ``usdrig.usd.look.texture_files`` for a glTF look,
+    ``usdrig.usd.look_usd.usd_texture_files`` for a USD input's.
+    """
+    if scene.look is not None:
+        return texture_files(scene.look, folder)
+    if scene.usd_look is not None:
+        return usd_texture_files(scene.usd_look, folder)
+    return None
 
 
 def author_rig_animation(
@@ -482,5 +515,4 @@ def write_rig(
         source_motion=source_motion,
         texture_folder=folder,
     )
-    look = rig.model.scene.look
-    return save_stage(stage, target, texture_files(look, folder) if look is not None else None)
+    return save_stage(stage, target, scene_texture_files(rig.model.scene, folder))
