@@ -362,6 +362,8 @@ def rig(
                 findings = new_findings(stage, None)
             warnings.extend(w for w in trapped if f"{folder}/image" not in w)
             findings = _without_textures_to_write(findings, folder)
+            if scene.usd_look is not None:
+                findings = _unknown_shaders_as_warnings(findings, stage)
         else:
             findings = new_findings(stage, layer_input if as_layer else None)
         timings["validate"] = time.perf_counter() - t0
@@ -458,6 +460,23 @@ def _without_textures_to_write(findings: list[Finding], folder: str) -> list[Fin
             ("UnresolvableDependency" in f.rule or "InvalidFile" in f.rule)
             and f"{folder}/image" in f.message
         )
+    ]
+
+
+def _unknown_shaders_as_warnings(findings: list[Finding], stage: Usd.Stage) -> list[Finding]:
+    """The findings with unknown shader ids of the copied input Materials made warnings.
+
+    A USD input's networks are copied whole, renderer or studio shaders
+    included; the local Sdr registry not knowing a shader id (its plugin is
+    not installed here) says nothing about the rig, and the input has the same
+    finding.
+    """
+    looks = f"{stage.GetDefaultPrim().GetPath()}/Looks/"
+    return [
+        replace(f, severity="warning")
+        if "MissingShaderIdInRegistry" in f.rule and f.path.startswith(looks)
+        else f
+        for f in findings
     ]
 
 
