@@ -474,7 +474,8 @@ def _unknown_shaders_as_warnings(findings: list[Finding], stage: Usd.Stage) -> l
     looks = f"{stage.GetDefaultPrim().GetPath()}/Looks/"
     return [
         replace(f, severity="warning")
-        if "MissingShaderIdInRegistry" in f.rule and f.path.startswith(looks)
+        if "MissingShaderIdInRegistry" in f.rule
+        and (f.path.startswith(looks) or f"<{looks}" in f.message)
         else f
         for f in findings
     ]
