@@ -86,7 +86,13 @@ from usdrig.rig.components import MODES, split
 from usdrig.rig.rigged import Rig
 from usdrig.usd.look import texture_files
 from usdrig.usd.rig_stage import rig_to_stage
-from usdrig.usd.stage import check_output_path, save_stage, texture_folder, write_text_atomic
+from usdrig.usd.stage import (
+    GLTF_EXTENSIONS,
+    check_output_path,
+    save_stage,
+    texture_folder,
+    write_text_atomic,
+)
 
 __all__ = [
     "BatchRow",
@@ -197,8 +203,10 @@ def rig(
         A BVH clip to map and retarget onto the rig; the stage then carries
         the clip as a SkelAnimation (time codes are frames at the clip's rate).
     output : path-like, optional
-        Write the stage here, atomically (``.usda``, ``.usdc`` or ``.usd``);
-        checked before any work. None keeps it in memory.
+        Write the stage here, atomically (``.usda``, ``.usdc``, ``.usd`` or
+        ``.usdz``), or the same rig as glTF 2.0 (``.glb``, ``.gltf``:
+        :mod:`usdrig.usd.to_gltf`); checked before any work. None keeps it in
+        memory (``Result.stage`` is the USD stage either way).
     options : Options, optional
         Component mode, contact epsilon, SkelRoot name, the method's settings.
     as_layer : bool
@@ -247,7 +255,14 @@ def rig(
             file=motion,
             hint="write the animated rig as a standalone stage",
         )
-    target = check_output_path(output) if output is not None else None
+    target = check_output_path(output, gltf=True) if output is not None else None
+    gltf_out = target is not None and target.suffix.lower() in GLTF_EXTENSIONS
+    if as_layer and gltf_out:
+        raise OutputPathError(
+            "a rig layer sublayers its input USD file, which glTF cannot do",
+            file=target,
+            hint="write the layer as .usda or .usdc, or a standalone rig as .glb / .gltf",
+        )
     if as_layer and target is not None and target.suffix.lower() == ".usdz":
         raise OutputPathError(
             "a rig layer sublayers its input by path, which a .usdz package cannot hold",
@@ -371,7 +386,13 @@ def rig(
     if target is not None:
         t0 = time.perf_counter()
         look = scene.look if not as_layer else None
-        save_stage(stage, target, texture_files(look, folder) if look is not None else None)
+        if gltf_out:
+            # The glTF is laid out from the stage just validated, so both agree.
+            from usdrig.usd.to_gltf import save_gltf
+
+            warnings.extend(save_gltf(stage, target, look)[1])
+        else:
+            save_stage(stage, target, texture_files(look, folder) if look is not None else None)
         timings["write"] = time.perf_counter() - t0
         say(f"wrote {target}")
     if map_target is not None and animated is not None:

@@ -13,6 +13,7 @@ import os
 import shutil
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,6 +23,7 @@ from usdrig.core.version import __version__
 from usdrig.errors import OutputError, OutputPathError
 
 USD_EXTENSIONS = (".usda", ".usdc", ".usd", ".usdz")
+GLTF_EXTENSIONS = (".glb", ".gltf")  # written by usdrig.usd.to_gltf
 
 
 @dataclass(frozen=True)
@@ -36,17 +38,21 @@ class StageSettings:
     comment: str = ""
 
 
-def check_output_path(path: str | os.PathLike[str]) -> Path:
+def check_output_path(path: str | os.PathLike[str], *, gltf: bool = False) -> Path:
     """Validate an output path's extension and folder before any work is done.
 
+    *gltf* also allows ``.glb`` and ``.gltf`` (the commands that write a rig
+    can write it as glTF; a bare motion or a repaired stage cannot).
     Every failure is an :class:`~usdrig.errors.OutputPathError` (bad input, exit 2).
     """
     p = Path(path)
-    if p.suffix.lower() not in USD_EXTENSIONS:
+    allowed = USD_EXTENSIONS + (GLTF_EXTENSIONS if gltf else ())
+    if p.suffix.lower() not in allowed:
+        hint = "use .usda (text), .usdc or .usd (binary), or .usdz (package with textures)"
+        if gltf:
+            hint += ", or .glb / .gltf (glTF 2.0)"
         raise OutputPathError(
-            f"unknown output extension {p.suffix or '(none)'!r}",
-            file=p,
-            hint="use .usda (text), .usdc or .usd (binary), or .usdz (package with textures)",
+            f"unknown output extension {p.suffix or '(none)'!r}", file=p, hint=hint
         )
     if p.is_dir():
         raise OutputPathError("is a folder, not a file name", file=p, hint="give a file name")
@@ -129,9 +135,22 @@ def save_stage(
     target = check_output_path(path)
     if target.suffix.lower() == ".usdz":
         return _save_usdz(stage, target, files or {})
-    created: list[Path] = []  # removed again if the stage cannot be written
+    save_files(target, files or {}, lambda: _export_layer(stage, target))
+    return target
+
+
+def save_files(target: Path, files: dict[str, bytes], write_main: Callable[[], object]) -> None:
+    """Write *files* (``{path relative to target's folder: bytes}``) then call *write_main*.
+
+    Each file is written atomically, and only where its bytes differ; files
+    that did not exist before are removed again if a later write fails, so a
+    failure leaves the folder as it was, less the files it replaced with the
+    same content. *write_main* writes *target* itself, last, so that a reader
+    of *target* never sees it before the files it refers to.
+    """
+    created: list[Path] = []  # removed again if the main file cannot be written
     try:
-        for rel, data in sorted((files or {}).items()):
+        for rel, data in sorted(files.items()):
             file = target.parent / rel
             try:
                 file.parent.mkdir(parents=True, exist_ok=True)
@@ -141,12 +160,11 @@ def save_stage(
                 if not file.exists():
                     created.append(file)
                 write_bytes_atomic(file, data)
-        _export_layer(stage, target)
+        write_main()
     except BaseException:
         for file in created:
             _remove_quietly(str(file))
         raise
-    return target
 
 
 def _export_layer(stage: Usd.Stage, target: Path) -> None:
