@@ -3,14 +3,21 @@
 Tests that need ``../shared/data`` use the ``shared_data`` fixture. Where the
 folder is absent they are skipped with a visible reason, except when
 ``CI=true``: CI always has the data, so there a missing folder is a failure.
+
+Tests of the glTF output use the ``gltf_validator`` fixture: the Khronos glTF
+Validator (its npm package, pinned), installed with npm on first use into a
+cache folder and run with node. Without node or npm those tests are skipped
+with the reason, except with ``CI=true``, where that is a failure too.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -37,6 +44,75 @@ def shared_data() -> Path:
             pytest.fail(msg + "; CI=true requires it")
         pytest.skip(msg)
     return d
+
+
+# The Khronos glTF Validator's npm package, pinned so that a new release cannot
+# change what the tests accept.
+GLTF_VALIDATOR_VERSION = "2.0.0-dev.3.10"
+
+
+def gltf_validator_cache() -> Path:
+    """Where the validator is installed: ``$USDRIG_GLTF_VALIDATOR_DIR`` or the user's cache."""
+    env = os.environ.get("USDRIG_GLTF_VALIDATOR_DIR")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "usdrig-gltf-validator"
+
+
+def _installed_version(package: Path) -> str:
+    try:
+        return json.loads((package / "package.json").read_text(encoding="utf-8"))["version"]
+    except (OSError, ValueError, KeyError):
+        return ""
+
+
+@pytest.fixture(scope="session")
+def gltf_validator() -> Callable[[Path], dict]:
+    """A function that validates a .glb/.gltf file and returns the validator's report.
+
+    The report is the validator's JSON (``issues.numErrors``, ``issues.messages``,
+    ``info``). The package is installed with ``npm install --prefix CACHE``
+    when it is missing or another version.
+    """
+    node, npm = shutil.which("node"), shutil.which("npm")
+    if not node or not npm:
+        msg = "node and npm are needed to run the Khronos glTF Validator"
+        if in_ci():
+            pytest.fail(msg + "; CI=true requires them")
+        pytest.skip(msg)
+    cache = gltf_validator_cache()
+    package = cache / "node_modules" / "gltf-validator"
+    if _installed_version(package) != GLTF_VALIDATOR_VERSION:
+        cache.mkdir(parents=True, exist_ok=True)
+        cmd = [npm, "install", "--prefix", str(cache), "--no-audit", "--no-fund"]
+        cmd.append(f"gltf-validator@{GLTF_VALIDATOR_VERSION}")
+        run = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=False)
+        if run.returncode != 0 or _installed_version(package) != GLTF_VALIDATOR_VERSION:
+            pytest.fail(f"npm could not install gltf-validator into {cache}: {run.stderr[-2000:]}")
+    script = FIXTURES / "gltf_validate.js"
+
+    def validate(path: Path) -> dict:
+        run = subprocess.run(
+            [node, str(script), str(package), str(path)],
+            capture_output=True,
+            text=True,
+            timeout=600,
+            check=False,
+        )
+        assert run.returncode == 0, f"the glTF Validator failed on {path}: {run.stderr[-2000:]}"
+        return json.loads(run.stdout)
+
+    return validate
+
+
+def gltf_errors(report: dict) -> list[str]:
+    """The report's errors as one line each (code, pointer, message)."""
+    return [
+        f"{m['code']} at {m.get('pointer', '')}: {m['message']}"
+        for m in report["issues"]["messages"]
+        if m["severity"] == 0
+    ]
 
 
 def load_benchmark(name: str):

@@ -142,13 +142,16 @@ def save_stage(
 def save_files(target: Path, files: dict[str, bytes], write_main: Callable[[], object]) -> None:
     """Write *files* (``{path relative to target's folder: bytes}``) then call *write_main*.
 
-    Each file is written atomically, and only where its bytes differ; files
-    that did not exist before are removed again if a later write fails, so a
-    failure leaves the folder as it was, less the files it replaced with the
-    same content. *write_main* writes *target* itself, last, so that a reader
-    of *target* never sees it before the files it refers to.
+    Each file is written atomically, and only where its bytes differ. If a
+    later write fails, files that did not exist before are removed again and
+    files that were replaced get their previous bytes back (from a copy made
+    beside them first), so a failure leaves the folder as it was: an earlier
+    output and the files it refers to still belong together. *write_main*
+    writes *target* itself, last, so that a reader of *target* never sees it
+    before the files it refers to.
     """
     created: list[Path] = []  # removed again if the main file cannot be written
+    backups: list[tuple[Path, str]] = []  # (file, copy of its previous bytes)
     try:
         for rel, data in sorted(files.items()):
             file = target.parent / rel
@@ -156,15 +159,30 @@ def save_files(target: Path, files: dict[str, bytes], write_main: Callable[[], o
                 file.parent.mkdir(parents=True, exist_ok=True)
             except OSError as exc:
                 raise write_failed(file, exc) from None
-            if not (file.is_file() and file.read_bytes() == data):
-                if not file.exists():
-                    created.append(file)
-                write_bytes_atomic(file, data)
+            if file.is_file() and file.read_bytes() == data:
+                continue
+            if file.exists():
+                backup = temp_beside(file)
+                backups.append((file, backup))
+                try:
+                    shutil.copyfile(file, backup)
+                except OSError as exc:
+                    raise write_failed(file, exc) from None
+            else:
+                created.append(file)
+            write_bytes_atomic(file, data)
         write_main()
     except BaseException:
         for file in created:
             _remove_quietly(str(file))
+        for file, backup in backups:
+            try:
+                os.replace(backup, file)
+            except OSError:
+                _remove_quietly(backup)
         raise
+    for _file, backup in backups:
+        _remove_quietly(backup)
 
 
 def _export_layer(stage: Usd.Stage, target: Path) -> None:
