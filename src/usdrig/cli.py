@@ -39,6 +39,7 @@ commands:
 examples:
   usdrig demo demo/robot_walk.usda
   usdrig robot.glb walk.bvh robot_walk.usda --mapping-out map.json
+  usdrig robot.glb walk.bvh robot_walk.glb    (glTF 2.0: one skin, one animation)
   usdrig inspect robot.glb --json
   usdrig rig robot.glb robot_rig.usda
   usdrig motion walk.bvh walk.usda --meters-per-unit 1
@@ -211,12 +212,15 @@ def _parser_rig(sub: argparse._SubParsersAction) -> None:
         "rigidly to one joint. Writes the model in its rest pose as UsdSkel: a SkelRoot "
         "(the default prim) with a Skeleton and every component's geometry bound to it.",
         epilog="examples:\n  usdrig rig BrainStem.glb brainstem_rig.usda\n"
-        "  usdrig rig tractor.usda tractor_rig.usdc --components prims",
+        "  usdrig rig tractor.usda tractor_rig.usdc --components prims\n"
+        "  usdrig rig robot.glb robot_rig.glb",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("model", help="a .gltf, .glb, .usd, .usda, .usdc or .usdz file")
     p.add_argument(
-        "out", help="output .usda, .usdc, .usd or .usdz (the extension chooses the format)"
+        "out",
+        help="output .usda, .usdc, .usd or .usdz (UsdSkel), or .glb or .gltf (glTF 2.0 with "
+        "one skin); the extension chooses the format",
     )
     _add_components(p)
     _add_epsilon(p)
@@ -700,6 +704,7 @@ def main_job_parser() -> argparse.ArgumentParser:
         "model with the retargeted SkelAnimation bound, time codes = frames at the clip's "
         "rate. The Skeleton's usdrig:sourceJoints names the clip joint driving each joint.",
         epilog="examples:\n  usdrig robot.glb walk.bvh robot_walk.usda\n"
+        "  usdrig robot.glb walk.bvh robot_walk.glb            # glTF for engines and the web\n"
         "  usdrig BrainStem.glb walk.bvh out.usdc --mapping-out map.json\n"
         "  usdrig BrainStem.glb walk.bvh out.usdc --mapping map.json   # edited mapping\n"
         "  usdrig tank.glb zombie.bvh tank.usda --motion-up-axis Z --root-motion in-place",
@@ -710,7 +715,8 @@ def main_job_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "out",
         metavar="OUT",
-        help="output .usda, .usdc, .usd or .usdz (the extension chooses the format)",
+        help="output .usda, .usdc, .usd or .usdz (UsdSkel), or .glb or .gltf (glTF 2.0 with "
+        "one skin and the clip as one animation); the extension chooses the format",
     )
     _add_components(p)
     _add_epsilon(p)
@@ -816,8 +822,11 @@ def run_main_job(args: argparse.Namespace, con: Console) -> int:
     )
     if args.preview is not None:
         from usdrig.api import preview
+        from usdrig.usd.stage import GLTF_EXTENSIONS
 
-        preview(args.out, args.preview, progress=con.progress)
+        # A glTF output is drawn from the UsdSkel stage it was laid out from.
+        gltf = os.path.splitext(args.out)[1].lower() in GLTF_EXTENSIONS
+        preview(res.stage if gltf else args.out, args.preview, progress=con.progress)
         summary += f"; preview {args.preview}"
     if not con.quiet:
         print(f"usdrig: {summary}", file=sys.stderr, flush=True)

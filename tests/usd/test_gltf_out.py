@@ -352,3 +352,11 @@ def test_real_model_passes_the_validator(shared_data: Path, tmp_path: Path, gltf
     for name, pts in skinned_points(doc, binary, f // 2).items():
         diff = np.abs(pts - expected[f"{f // 2}/{name}"] @ _conversion(res.stage).T).max()
         assert diff < TOLERANCE * height, (name, diff)
+
+
+def test_main_job_cli_writes_glb_and_its_preview(job: dict, tmp_path: Path) -> None:
+    out, png = tmp_path / "robot_walk.glb", tmp_path / "robot_walk.png"
+    args = [str(job["model"]), str(job["walk"]), str(out), "--preview", str(png), "--quiet"]
+    assert cli.main(args) == 0
+    assert out.read_bytes() == job["glb"].output.read_bytes()
+    assert png.stat().st_size > 0
