@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -422,6 +423,7 @@ def stage_to_gltf(
     by_source: dict[str, int] = {}
     if look is not None:
         named = texture_files(look, texture_folder)
+        rel_of = {_image_index(p): p for p in named}
         image_of: dict[int, int] = {}
         texture: dict[tuple[int, str, str], int] = {}
         sampler_of: dict[tuple[str, str], int] = {}
@@ -443,7 +445,7 @@ def stage_to_gltf(
                         entry["bufferView"] = buf.view(img.data)
                         entry["mimeType"] = mime
                     else:
-                        rel = next(p for p, d in named.items() if _image_index(p) == ref.image)
+                        rel = rel_of[ref.image]
                         files[rel] = named[rel]
                         entry["uri"] = quote(rel)
                     image_of[ref.image] = len(images)
@@ -626,9 +628,13 @@ def stage_to_gltf(
     return GltfAsset(doc, binary, files, tuple(warnings))
 
 
+_IMAGE_NAME = re.compile(r"image(\d+)")
+
+
 def _image_index(rel: str) -> int:
     """The image index in a ``texture_files`` name (``<folder>/image07_name.png`` -> 7)."""
-    return int(rel.rsplit("/", 1)[-1][5:7])
+    m = _IMAGE_NAME.match(rel.rsplit("/", 1)[-1])
+    return int(m.group(1)) if m else -1
 
 
 def _quat32(q: np.ndarray) -> np.ndarray:
