@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import struct
 from pathlib import Path
+from urllib.parse import unquote
 
 import numpy as np
 
@@ -28,7 +29,7 @@ def read_asset(path: Path) -> tuple[dict, bytes]:
         n_bin = struct.unpack_from("<I", raw, b0)[0]
         return doc, raw[b0 + 8 : b0 + 8 + n_bin]
     doc = json.loads(raw)
-    return doc, (path.parent / doc["buffers"][0]["uri"]).read_bytes()
+    return doc, (path.parent / unquote(doc["buffers"][0]["uri"])).read_bytes()
 
 
 def accessor(doc: dict, binary: bytes, index: int) -> np.ndarray:

@@ -360,3 +360,33 @@ def test_main_job_cli_writes_glb_and_its_preview(job: dict, tmp_path: Path) -> N
     assert cli.main(args) == 0
     assert out.read_bytes() == job["glb"].output.read_bytes()
     assert png.stat().st_size > 0
+
+
+def test_names_with_spaces_are_uri_escaped(job: dict, tmp_path: Path, gltf_validator) -> None:
+    out = api.rig(job["model"], output=tmp_path / "my robot.gltf").output
+    doc, _ = read_asset(out)
+    assert doc["buffers"][0]["uri"] == "my%20robot.bin"
+    assert doc["images"][0]["uri"] == "my%20robot_textures/image00_paint.png"
+    assert (tmp_path / "my robot_textures" / "image00_paint.png").read_bytes() == IMAGE_0
+    assert gltf_validator(out)["issues"]["numErrors"] == 0
+
+
+def test_usd_model_to_gltf_keeps_its_display_colours(
+    shared_data: Path, tmp_path: Path, gltf_validator
+) -> None:
+    """A USD input (no glTF look): constant displayColor becomes a material of that colour."""
+    model = shared_data / "meshes" / "usd-mini-car-kit" / "assets" / "vehicles" / "tractor"
+    res = api.rig(model / "asset" / "tractorFullAsset.usda", output=tmp_path / "tractor.gltf")
+    report = gltf_validator(res.output)
+    assert report["issues"]["numErrors"] == 0, gltf_errors(report)
+    doc, _ = read_asset(res.output)
+    colours = {
+        tuple(np.round(np.array(p.GetAttribute("primvars:displayColor").Get()[0], float), 6))
+        for p in res.stage.Traverse()
+        if p.IsA("Mesh")
+    }
+    written = {
+        tuple(np.round(np.array(m["pbrMetallicRoughness"]["baseColorFactor"][:3], float), 6))
+        for m in doc.get("materials", [])
+    }
+    assert written == colours - {(1.0, 1.0, 1.0)}
