@@ -597,6 +597,11 @@ def stage_to_gltf(
         nodes.append({"name": prim.GetName(), "mesh": len(meshes) - 1, "skin": 0})
         mesh_nodes.append(len(nodes) - 1)
 
+    bound = {str(t.GetPrim().GetPath()) for t in binding.GetSkinningTargets()}
+    for prim in Usd.PrimRange(root):
+        if prim.IsA(UsdGeom.Mesh) and str(prim.GetPath()) not in bound:
+            warnings.append(f"{prim.GetPath()}: a Mesh not bound to the Skeleton: left out")
+
     # 4. The clip: one animation, every joint it drives, LINEAR in seconds.
     animations = _animation(stage, skel_query, joint_index, rot, conv, buf, nodes, warnings)
 
@@ -638,7 +643,7 @@ def _image_index(rel: str) -> int:
 
 
 def _quat32(q: np.ndarray) -> np.ndarray:
-    """(N, 4) unit quaternions (x, y, z, w) in float32, w >= 0 where it can be."""
+    """(N, 4) quaternions (x, y, z, w) made unit length, in float32 (the validator checks it)."""
     q = np.asarray(q, np.float64)
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     return q.astype(np.float32)
