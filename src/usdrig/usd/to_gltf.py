@@ -280,13 +280,22 @@ def _surface_constant(shader: UsdShade.Shader, name: str, default: object) -> ob
     return default if value is None else value
 
 
-def _preview_material(material: UsdShade.Material) -> dict:
-    """A glTF material of a UsdPreviewSurface's constant inputs (a stage without a Look)."""
+def _preview_material(material: UsdShade.Material, color: np.ndarray | None) -> dict:
+    """A glTF material of a UsdPreviewSurface's constant inputs (a stage without a Look).
+
+    A diffuseColor wired to a network (a texture this writer does not carry)
+    takes the Mesh's display colour *color* (RGBA), which the USD reader
+    derived from the material, instead of UsdPreviewSurface's 0.18 grey.
+    """
     shader, _, _ = material.ComputeSurfaceSource()
     out: dict = {"name": material.GetPrim().GetName()}
     if not shader or shader.GetShaderId() != "UsdPreviewSurface":
         return out
-    rgb = _surface_constant(shader, "diffuseColor", Gf.Vec3f(0.18, 0.18, 0.18))
+    diffuse = shader.GetInput("diffuseColor")
+    shown = Gf.Vec3f(0.18, 0.18, 0.18)
+    if diffuse and diffuse.HasConnectedSource() and color is not None:
+        shown = Gf.Vec3f(*(float(x) for x in color[:3]))
+    rgb = _surface_constant(shader, "diffuseColor", shown)
     opacity = float(_surface_constant(shader, "opacity", 1.0))
     threshold = float(_surface_constant(shader, "opacityThreshold", 0.0))
     out["pbrMetallicRoughness"] = {
@@ -461,7 +470,7 @@ def stage_to_gltf(
         for i, mat in enumerate(look.materials):
             by_source[mat.where] = i
             materials.append(_material_json(mat, texture, ext_used))
-    preview_of: dict[str, int] = {}
+    preview_of: dict[str, int] = {}  # material path (and display colour) -> index
     color_of: dict[tuple[float, ...], int] = {}
 
     def material_of(prim: Usd.Prim, color: np.ndarray | None) -> int | None:
@@ -471,9 +480,11 @@ def stage_to_gltf(
             if source in by_source:
                 return by_source[source]
             path = str(bound.GetPath())
+            if color is not None:
+                path += repr(tuple(float(x) for x in color))
             if path not in preview_of:
                 preview_of[path] = len(materials)
-                materials.append(_preview_material(bound))
+                materials.append(_preview_material(bound, color))
             return preview_of[path]
         if color is None or np.all(color == 1.0):
             return None  # glTF's default material is white too
