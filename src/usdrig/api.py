@@ -84,9 +84,14 @@ from usdrig.preview import preview_stage as preview
 from usdrig.rig.build import RigOptions, RigResult, rig_model
 from usdrig.rig.components import MODES, split
 from usdrig.rig.rigged import Rig
-from usdrig.usd.look import texture_files
-from usdrig.usd.rig_stage import rig_to_stage
-from usdrig.usd.stage import check_output_path, save_stage, texture_folder, write_text_atomic
+from usdrig.usd.rig_stage import rig_to_stage, scene_texture_files
+from usdrig.usd.stage import (
+    GLTF_EXTENSIONS,
+    check_output_path,
+    save_stage,
+    texture_folder,
+    write_text_atomic,
+)
 
 __all__ = [
     "BatchRow",
@@ -198,8 +203,10 @@ def rig(
         A BVH clip to map and retarget onto the rig; the stage then carries
         the clip as a SkelAnimation (time codes are frames at the clip's rate).
     output : path-like, optional
-        Write the stage here, atomically (``.usda``, ``.usdc`` or ``.usd``);
-        checked before any work. None keeps it in memory.
+        Write the stage here, atomically (``.usda``, ``.usdc``, ``.usd`` or
+        ``.usdz``), or the same rig as glTF 2.0 (``.glb``, ``.gltf``:
+        :mod:`usdrig.usd.to_gltf`); checked before any work. None keeps it in
+        memory (``Result.stage`` is the USD stage either way).
     options : Options, optional
         Component mode, contact epsilon, SkelRoot name, the method's settings.
     as_layer : bool
@@ -248,7 +255,14 @@ def rig(
             file=motion,
             hint="write the animated rig as a standalone stage",
         )
-    target = check_output_path(output) if output is not None else None
+    target = check_output_path(output, gltf=True) if output is not None else None
+    gltf_out = target is not None and target.suffix.lower() in GLTF_EXTENSIONS
+    if as_layer and gltf_out:
+        raise OutputPathError(
+            "a rig layer sublayers its input USD file, which glTF cannot do",
+            file=target,
+            hint="write the layer as .usda or .usdc, or a standalone rig as .glb / .gltf",
+        )
     if as_layer and target is not None and target.suffix.lower() == ".usdz":
         raise OutputPathError(
             "a rig layer sublayers its input by path, which a .usdz package cannot hold",
@@ -332,7 +346,7 @@ def rig(
         warnings.extend(_hooks.run(_hooks.POST_RIG, details, context, timings))
 
     # 3. Stage. Its textures are referred to in OUT_textures/ beside OUT ("textures/"
-    # without an output: usdrig.usd.look.texture_files gives their bytes).
+    # without an output: usdrig.usd.rig_stage.scene_texture_files gives their bytes).
     folder = texture_folder(target) if target is not None else "textures"
     t0 = time.perf_counter()
     if as_layer:
@@ -356,7 +370,7 @@ def rig(
     # 4. Validate, write.
     if validate:
         t0 = time.perf_counter()
-        if not as_layer and scene.look is not None:
+        if not as_layer and (scene.look is not None or scene.usd_look is not None):
             # USD warns on stderr about every texture it cannot resolve yet;
             # those the write puts in place are dropped, others are warnings.
             trapped: list[str] = []
@@ -364,6 +378,8 @@ def rig(
                 findings = new_findings(stage, None)
             warnings.extend(w for w in trapped if f"{folder}/image" not in w)
             findings = _without_textures_to_write(findings, folder)
+            if scene.usd_look is not None:
+                findings = _unknown_shaders_as_warnings(findings, stage)
         else:
             findings = new_findings(stage, layer_input if as_layer else None)
         timings["validate"] = time.perf_counter() - t0
@@ -371,8 +387,13 @@ def rig(
         warnings.extend(f"USD validation: {f.one_line()}" for f in findings)
     if target is not None:
         t0 = time.perf_counter()
-        look = scene.look if not as_layer else None
-        save_stage(stage, target, texture_files(look, folder) if look is not None else None)
+        if gltf_out:
+            # The glTF is laid out from the stage just validated, so both agree.
+            from usdrig.usd.to_gltf import save_gltf
+
+            warnings.extend(save_gltf(stage, target, scene.look if not as_layer else None)[1])
+        else:
+            save_stage(stage, target, None if as_layer else scene_texture_files(scene, folder))
         timings["write"] = time.perf_counter() - t0
         say(f"wrote {target}")
     if map_target is not None and animated is not None:
@@ -462,6 +483,24 @@ def _without_textures_to_write(findings: list[Finding], folder: str) -> list[Fin
             ("UnresolvableDependency" in f.rule or "InvalidFile" in f.rule)
             and f"{folder}/image" in f.message
         )
+    ]
+
+
+def _unknown_shaders_as_warnings(findings: list[Finding], stage: Usd.Stage) -> list[Finding]:
+    """The findings with unknown shader ids of the copied input Materials made warnings.
+
+    A USD input's networks are copied whole, renderer or studio shaders
+    included; the local Sdr registry not knowing a shader id (its plugin is
+    not installed here) says nothing about the rig, and the input has the same
+    finding.
+    """
+    looks = f"{stage.GetDefaultPrim().GetPath()}/Looks/"
+    return [
+        replace(f, severity="warning")
+        if "MissingShaderIdInRegistry" in f.rule
+        and (f.path.startswith(looks) or f"<{looks}" in f.message)
+        else f
+        for f in findings
     ]
 
 
