@@ -126,7 +126,13 @@ SATELLITE_RATIO: float = 0.1
 # height from their parent's hold nothing. Measured on the seven characters
 # with the CMU walk and the Bandai kick (docs/mapping.md): quantile 0.1 left
 # Kenney mini's walk at p95 dislocation 7.6 %, 0.2 at 3.6 %, 0.35 at 2.0 %;
-# 0.5 held back George's and Leela's limbs further for little gain.
+# 0.5 held back George's and Leela's limbs further for little gain. Those
+# figures are of the meeting-point rule (a pair opens as its two points drift
+# apart). The default rule opens a pair only as its child point lifts off the
+# parent's surface; with it, quantile 0.6 and 0.85 (14 runs of 7 characters,
+# walk and kick) changed rigeval's dislocation little (6 and 8 runs within
+# the targets against 6) and held limbs back from the clip (the angle target
+# lost on 2 and 4 of 6), so 0.35 stays for both rules.
 ATTACHMENT_TOLERANCE: float = 0.01
 ATTACHMENT_QUANTILE: float = 0.35
 ATTACHMENT_PAIRS: int = 24
