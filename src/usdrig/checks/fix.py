@@ -38,7 +38,7 @@ from usdrig.checks.base import _WEIGHTS, _authored, not_normalised, skel_propert
 from usdrig.checks.validate import open_stage
 from usdrig.core.paths import refuse_output_over_inputs
 from usdrig.errors import OutputError, OutputPathError
-from usdrig.usd.stage import check_output_path, temp_beside, write_failed
+from usdrig.usd.stage import check_output_path, replacing, write_failed
 
 __all__ = ["Change", "FixResult", "default_output", "fix_file", "fix_stage"]
 
@@ -225,8 +225,8 @@ def _rebase_asset_paths(layer: Sdf.Layer, src_dir: Path, dst_dir: Path) -> None:
 
 def _export_atomic(layer: Sdf.Layer, target: Path) -> None:
     """Export *layer* to *target* through a temporary file in the same folder."""
-    tmp = temp_beside(target)
-    try:
+    mode = target.stat().st_mode & 0o777 if target.exists() else 0o644  # --in-place keeps it
+    with replacing(target, mode=mode) as tmp:
         args = {}
         if target.suffix.lower() == ".usd":
             # Keep the flavour of a generic .usd file: text stays text, crate stays crate.
@@ -234,22 +234,6 @@ def _export_atomic(layer: Sdf.Layer, target: Path) -> None:
             args = {"format": fmt}
         if not layer.Export(tmp, args=args):
             raise write_failed(target, "USD could not write the file")
-        mode = target.stat().st_mode & 0o777 if target.exists() else 0o644
-        os.chmod(tmp, mode)
-        os.replace(tmp, target)
-    except OutputError:
-        _unlink(tmp)
-        raise
-    except Exception as exc:  # an Sdf error or an OS error mid-write
-        _unlink(tmp)
-        raise write_failed(target, exc) from None
-
-
-def _unlink(path: str) -> None:
-    try:
-        os.unlink(path)
-    except OSError:
-        pass
 
 
 def fix_file(

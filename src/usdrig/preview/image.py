@@ -18,7 +18,7 @@ import numpy as np
 
 from usdrig.core.version import __version__
 from usdrig.errors import OutputPathError
-from usdrig.usd.stage import temp_beside
+from usdrig.usd.stage import replacing, write_failed
 
 __all__ = ["IMAGE_EXTENSIONS", "check_image_path", "write_image"]
 
@@ -60,8 +60,7 @@ def write_image(
         spec.attribute("compression", "zip")
     else:
         data = np.ascontiguousarray(np.round(np.clip(pixels, 0.0, 1.0) * 255.0).astype(np.uint8))
-    tmp = temp_beside(p)
-    try:
+    with replacing(p, catch=OSError) as tmp:  # an image is for everyone to open: 0644
         out = oiio.ImageOutput.create(tmp)
         if out is None or not out.open(tmp, spec) or not out.write_image(data) or not out.close():
             message = oiio.geterror() if out is None else out.geterror()
@@ -72,25 +71,7 @@ def write_image(
                 hint="check the free disk space and quota; an existing file there is unchanged",
             )
         if not _whole(tmp, exr):
-            raise OutputPathError(
-                "writing failed: the image was cut short",
-                file=p,
-                hint="check the free disk space and quota; an existing file there is unchanged",
-            )
-        os.chmod(tmp, 0o644)  # mkstemp made it private; an image is for everyone to open
-        os.replace(tmp, p)
-    except OSError as exc:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise OutputPathError(
-            f"writing failed: {exc.strerror or exc}",
-            file=p,
-            hint="check the free disk space and quota; an existing file there is unchanged",
-        ) from None
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+            raise write_failed(p, "the image was cut short")
     return p
 
 

@@ -13,7 +13,8 @@ import os
 import shutil
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -79,6 +80,38 @@ def temp_beside(target: Path) -> str:
         ) from None
     os.close(fd)
     return tmp
+
+
+@contextmanager
+def replacing(
+    target: Path,
+    *,
+    mode: int = 0o644,
+    catch: type[Exception] | tuple[type[Exception], ...] = Exception,
+) -> Iterator[str]:
+    """A temporary file beside *target* for the ``with`` body to write; then renamed over it.
+
+    After the body the file gets *mode* (``mkstemp`` made it private) and
+    replaces *target* in one rename. If anything fails the temporary file is
+    removed and *target* is untouched: an :class:`~usdrig.errors.OutputError`
+    passes through, an error of a *catch* type (an Sdf/Tf or OS error
+    mid-write) becomes :func:`write_failed`'s one line, anything else
+    (an interrupt) is raised as it is.
+    """
+    tmp = temp_beside(target)
+    try:
+        yield tmp
+        os.chmod(tmp, mode)
+        os.replace(tmp, target)
+    except OutputError:
+        _remove_quietly(tmp)
+        raise
+    except catch as exc:
+        _remove_quietly(tmp)
+        raise write_failed(target, exc) from None
+    except BaseException:
+        _remove_quietly(tmp)
+        raise
 
 
 def write_failed(target: Path, exc: BaseException | str) -> OutputPathError:
@@ -186,24 +219,14 @@ def save_files(target: Path, files: dict[str, bytes], write_main: Callable[[], o
 
 
 def _export_layer(stage: Usd.Stage, target: Path) -> None:
-    tmp = temp_beside(target)
-    try:
+    with replacing(target) as tmp:
         # Only the generic .usd format takes a "format" argument (text or crate).
         args = {"format": "usdc"} if target.suffix.lower() == ".usd" else {}
         layer = stage.GetRootLayer()
         if target.suffix.lower() != ".usda":
             layer = canonical_layer(layer)
-        ok = layer.Export(tmp, args=args)
-        if not ok:
+        if not layer.Export(tmp, args=args):
             raise write_failed(target, "USD could not write the file")
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, target)
-    except OutputError:
-        _remove_quietly(tmp)
-        raise
-    except Exception as exc:  # an Sdf/Tf error or an OS error mid-write
-        _remove_quietly(tmp)
-        raise write_failed(target, exc) from None
 
 
 def _save_usdz(stage: Usd.Stage, target: Path, files: dict[str, bytes]) -> Path:
@@ -214,35 +237,28 @@ def _save_usdz(stage: Usd.Stage, target: Path, files: dict[str, bytes]) -> Path:
     file is dated ``_PACKAGE_TIME`` first, so the same stage and files give the
     same bytes.
     """
-    tmp = temp_beside(target)
-    folder = Path(tempfile.mkdtemp(prefix=f".{target.stem}.", dir=target.parent))
-    try:
-        layer_name = f"{target.stem}.usdc"
-        layer_file = folder / layer_name
-        if not canonical_layer(stage.GetRootLayer()).Export(str(layer_file)):
-            raise write_failed(target, "USD could not write the file")
-        writer = Sdf.ZipFileWriter.CreateNew(tmp)
-        _fix_time(layer_file)
-        writer.AddFile(str(layer_file), layer_name)
-        for rel, data in sorted(files.items()):
-            file = folder / rel
-            file.parent.mkdir(parents=True, exist_ok=True)
-            file.write_bytes(data)
-            _fix_time(file)
-            writer.AddFile(str(file), rel)
-        if not writer.Save():
-            raise write_failed(target, "USD could not write the package")
-        del writer
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, target)
-    except OutputError:
-        _remove_quietly(tmp)
-        raise
-    except Exception as exc:  # an Sdf/Tf error or an OS error mid-write
-        _remove_quietly(tmp)
-        raise write_failed(target, exc) from None
-    finally:
-        shutil.rmtree(folder, ignore_errors=True)
+    # The temporary package first: an unwritable folder is then its one-line error.
+    with replacing(target) as tmp:
+        folder = Path(tempfile.mkdtemp(prefix=f".{target.stem}.", dir=target.parent))
+        try:
+            layer_name = f"{target.stem}.usdc"
+            layer_file = folder / layer_name
+            if not canonical_layer(stage.GetRootLayer()).Export(str(layer_file)):
+                raise write_failed(target, "USD could not write the file")
+            writer = Sdf.ZipFileWriter.CreateNew(tmp)
+            _fix_time(layer_file)
+            writer.AddFile(str(layer_file), layer_name)
+            for rel, data in sorted(files.items()):
+                file = folder / rel
+                file.parent.mkdir(parents=True, exist_ok=True)
+                file.write_bytes(data)
+                _fix_time(file)
+                writer.AddFile(str(file), rel)
+            if not writer.Save():
+                raise write_failed(target, "USD could not write the package")
+            del writer
+        finally:
+            shutil.rmtree(folder, ignore_errors=True)
     return target
 
 
@@ -261,15 +277,8 @@ def _fix_time(file: Path) -> None:
 def write_bytes_atomic(path: str | os.PathLike[str], data: bytes) -> Path:
     """Write *data* to *path* through a temporary file in the same folder."""
     target = Path(path)
-    tmp = temp_beside(target)
-    try:
-        with open(tmp, "wb") as fh:
-            fh.write(data)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, target)
-    except OSError as exc:
-        _remove_quietly(tmp)
-        raise write_failed(target, exc) from None
+    with replacing(target, catch=OSError) as tmp, open(tmp, "wb") as fh:
+        fh.write(data)
     return target
 
 
@@ -291,15 +300,11 @@ def canonical_layer(layer: Sdf.Layer) -> Sdf.Layer:
 def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
     """Write *text* (UTF-8) to *path* through a temporary file in the same folder."""
     target = Path(path)
-    tmp = temp_beside(target)
-    try:
-        with open(tmp, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, target)
-    except OSError as exc:
-        _remove_quietly(tmp)
-        raise write_failed(target, exc) from None
+    with (
+        replacing(target, catch=OSError) as tmp,
+        open(tmp, "w", encoding="utf-8", newline="\n") as fh,
+    ):
+        fh.write(text)
     return target
 
 
