@@ -35,6 +35,52 @@ def in_ci() -> bool:
     return os.environ.get("CI", "").lower() in ("1", "true", "yes")
 
 
+# The exit status of a Blender script whose `import bpy` failed.
+NO_BPY = 17
+
+_BPY_PREAMBLE = f"""
+import json
+import sys
+
+try:
+    import bpy
+except ImportError as err:
+    print(f"import bpy failed: {{err}}", file=sys.stderr)
+    sys.exit({NO_BPY})
+
+job = json.loads(open(sys.argv[1], encoding="utf-8").read())
+"""
+
+
+def run_in_blender(body: str, job: dict, work: Path, name: str = "blender") -> None:
+    """Run *body* with bpy in a subprocess: bpy bundles its own USD, never loaded here.
+
+    *body* sees ``bpy``, ``json``, ``sys`` and ``job`` (the JSON of *job*); it
+    writes its results to files the job names. Without bpy the test is skipped,
+    except with ``CI=true``, where it fails (the test extra installs bpy).
+    """
+    script = work / f"{name}.py"
+    script.write_text(_BPY_PREAMBLE + body, encoding="utf-8")
+    (work / f"{name}.json").write_text(json.dumps(job), encoding="utf-8")
+    proc = subprocess.run(
+        [sys.executable, str(script), str(work / f"{name}.json")],
+        cwd=work,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    if proc.returncode == NO_BPY:
+        msg = f"bpy is not importable by {sys.executable}: {proc.stderr.strip()[-300:]}"
+        if in_ci():
+            pytest.fail(msg + "; CI=true requires it (pip install '.[test]' installs bpy)")
+        pytest.skip(msg)
+    assert proc.returncode == 0, (
+        f"the Blender script failed ({proc.returncode}):\n{proc.stdout[-3000:]}\n"
+        f"{proc.stderr[-3000:]}"
+    )
+
+
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
     d = shared_data_dir()

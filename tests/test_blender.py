@@ -37,8 +37,6 @@ missing bpy is a failure (CI installs it through the ``test`` extra).
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,7 +45,7 @@ import numpy as np
 import pytest
 from pxr import Sdf, Usd, UsdGeom, UsdSkel
 
-from conftest import in_ci
+from conftest import run_in_blender
 from usdrig import api, demo
 from usdrig.motion.animation import RigAnimation
 from usdrig.rig.rigged import rest_translations
@@ -56,27 +54,14 @@ from usdrig.usd.rig_stage import write_rig
 # The largest vertex difference allowed, as a fraction of the model's height.
 TOLERANCE = 0.0005  # 0.05 %
 
-# The Blender script's exit status when `import bpy` fails.
-NO_BPY = 17
-
 # Frames of the procedural clip, and its swing amplitude.
 SINE_FRAMES = 30
 SINE_DEGREES = 35.0
 
 BLENDER_SCRIPT = r"""
-import json
-import sys
-
-try:
-    import bpy
-except ImportError as err:
-    print(f"import bpy failed: {err}", file=sys.stderr)
-    sys.exit(int(sys.argv[2]))
-
 import numpy as np
 from bpy_extras import anim_utils
 
-job = json.loads(open(sys.argv[1], encoding="utf-8").read())
 bpy.ops.wm.read_factory_settings(use_empty=True)
 result = bpy.ops.wm.usd_import(filepath=job["stage"])
 scene = bpy.context.scene
@@ -136,31 +121,13 @@ class BlenderImport:
 
 def run_blender(stage_path: Path, frames: list[int], work: Path) -> BlenderImport:
     """Import *stage_path* into a fresh Blender (a subprocess) and evaluate *frames*."""
-    script = work / "blender_import.py"
-    script.write_text(BLENDER_SCRIPT, encoding="utf-8")
     job = {
         "stage": str(stage_path),
         "frames": frames,
         "points": str(work / "blender_points.npz"),
         "report": str(work / "blender_report.json"),
     }
-    (work / "job.json").write_text(json.dumps(job), encoding="utf-8")
-    proc = subprocess.run(
-        [sys.executable, str(script), str(work / "job.json"), str(NO_BPY)],
-        cwd=work,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    if proc.returncode == NO_BPY:
-        msg = f"bpy is not importable by {sys.executable}: {proc.stderr.strip()[-300:]}"
-        if in_ci():
-            pytest.fail(msg + "; CI=true requires it (pip install '.[test]' installs bpy)")
-        pytest.skip(msg)
-    assert proc.returncode == 0, (
-        f"the Blender script failed ({proc.returncode}):\n{proc.stdout[-3000:]}\n"
-        f"{proc.stderr[-3000:]}"
-    )
+    run_in_blender(BLENDER_SCRIPT, job, work, "blender_import")
     report = json.loads(Path(job["report"]).read_text(encoding="utf-8"))
     if int(report["numpy"].split(".")[0]) >= 2:
         warnings.warn(

@@ -19,37 +19,25 @@ vertices keep their order. Without bpy the test is skipped, except with
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 
-from conftest import in_ci
+from conftest import run_in_blender
 from test_blender import usdskel_points
 from usdrig import api
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from textured_model import write_textured_inputs  # noqa: E402
 
-NO_BPY = 17
 TOLERANCE = 1e-4  # of the model's height
 
 SCRIPT = r"""
-import json
 import math
-import sys
-
-try:
-    import bpy
-except ImportError as err:
-    print(f"import bpy failed: {err}", file=sys.stderr)
-    sys.exit(int(sys.argv[2]))
 
 import numpy as np
 
-job = json.loads(open(sys.argv[1], encoding="utf-8").read())
 bpy.ops.wm.read_factory_settings(use_empty=True)
 scene = bpy.context.scene
 scene.render.fps = job["fps"]
@@ -104,22 +92,7 @@ def test_blender_deforms_the_glb_like_usdskel(tmp_path: Path) -> None:
         "points": str(tmp_path / "points.npz"),
         "report": str(tmp_path / "report.json"),
     }
-    (tmp_path / "job.json").write_text(json.dumps(job), encoding="utf-8")
-    script = tmp_path / "import_gltf.py"
-    script.write_text(SCRIPT, encoding="utf-8")
-    proc = subprocess.run(
-        [sys.executable, str(script), str(tmp_path / "job.json"), str(NO_BPY)],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    if proc.returncode == NO_BPY:
-        msg = f"bpy is not importable: {proc.stderr.strip()[-300:]}"
-        if in_ci():
-            pytest.fail(msg + "; CI=true requires it")
-        pytest.skip(msg)
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    run_in_blender(SCRIPT, job, tmp_path, "import_gltf")
     report = json.loads(Path(job["report"]).read_text(encoding="utf-8"))
     assert report["result"] == ["FINISHED"]
     assert len(report["armatures"]) == 1

@@ -7,33 +7,21 @@ Without bpy the test is skipped, except with ``CI=true``, where it fails.
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
-from conftest import in_ci
+from conftest import run_in_blender
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from textured_model import write_textured_inputs  # noqa: E402
 
 from usdrig import api  # noqa: E402
 
-NO_BPY = 17
-
 SCRIPT = r"""
-import json
-import sys
-
-try:
-    import bpy
-except ImportError as err:
-    print(f"import bpy failed: {err}", file=sys.stderr)
-    sys.exit(int(sys.argv[3]))
-
 bpy.ops.wm.read_factory_settings(use_empty=True)
-bpy.ops.wm.usd_import(filepath=sys.argv[1])
+bpy.ops.wm.usd_import(filepath=job["stage"])
 meshes = {}
 for obj in bpy.data.objects:
     if obj.type != "MESH":
@@ -48,7 +36,7 @@ for obj in bpy.data.objects:
                     images.append([node.image.name, list(node.image.size)])
         mats.append({"name": m.name if m else "", "images": images})
     meshes[obj.name] = {"materials": mats, "uv_layers": [uv.name for uv in obj.data.uv_layers]}
-json.dump(meshes, open(sys.argv[2], "w"))
+json.dump(meshes, open(job["report"], "w"))
 """
 
 
@@ -58,22 +46,8 @@ def test_blender_finds_image_textured_materials(tmp_path: Path, ext: str) -> Non
     out = tmp_path / f"robot.{ext}"
     result = api.rig(model, motion=walk, output=out)
     scene = result.rig.model.scene
-    script = tmp_path / "import.py"
-    script.write_text(SCRIPT, encoding="utf-8")
     report = tmp_path / "report.json"
-    proc = subprocess.run(
-        [sys.executable, str(script), str(out), str(report), str(NO_BPY)],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    if proc.returncode == NO_BPY:
-        msg = f"bpy is not importable: {proc.stderr.strip()[-300:]}"
-        if in_ci():
-            pytest.fail(msg + "; CI=true requires it")
-        pytest.skip(msg)
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    run_in_blender(SCRIPT, {"stage": str(out), "report": str(report)}, tmp_path, "import")
     meshes = json.loads(report.read_text(encoding="utf-8"))
     from pxr import Usd, UsdGeom
 
