@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import json
 import os
-import struct
 import tempfile
 from io import StringIO
 from pathlib import Path
@@ -29,6 +28,7 @@ from typing import NamedTuple
 import numpy as np
 
 from usdrig.errors import OutputPathError
+from usdrig.io.gltf_document import glb_container
 
 # Where neighbouring parts meet, each reaches this far into the other (metres).
 # 5 mm is 1-2 % of a limb part: enough for any contact epsilon to see the
@@ -372,17 +372,7 @@ def robot_glb_bytes() -> bytes:
         "buffers": [{"byteLength": len(binary)}],
     }
     text = json.dumps(gltf, separators=(",", ":"), ensure_ascii=True).encode("ascii")
-    json_chunk = _pad4(text, b" ")
-    total = 12 + 8 + len(json_chunk) + 8 + len(binary)
-    return b"".join(
-        [
-            struct.pack("<4sII", b"glTF", 2, total),
-            struct.pack("<I4s", len(json_chunk), b"JSON"),
-            json_chunk,
-            struct.pack("<I4s", len(binary), b"BIN\0"),
-            binary,
-        ]
-    )
+    return glb_container(text, binary)
 
 
 # --------------------------------------------------------------------------- walk

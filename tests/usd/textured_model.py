@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from usdrig import demo
+from usdrig.io.gltf_document import glb_container
 
 TRANSFORM = {"offset": [0.25, 0.1], "rotation": 0.3, "scale": [2.0, 0.5]}
 MATERIALS = [
@@ -95,19 +96,7 @@ def _split(raw: bytes) -> tuple[dict, bytes]:
 
 
 def _join(doc: dict, binary: bytes) -> bytes:
-    text = json.dumps(doc, separators=(",", ":")).encode()
-    text += b" " * (-len(text) % 4)
-    binary += b"\0" * (-len(binary) % 4)
-    total = 12 + 8 + len(text) + 8 + len(binary)
-    return b"".join(
-        [
-            struct.pack("<4sII", b"glTF", 2, total),
-            struct.pack("<I4s", len(text), b"JSON"),
-            text,
-            struct.pack("<I4s", len(binary), b"BIN\0"),
-            binary,
-        ]
-    )
+    return glb_container(json.dumps(doc, separators=(",", ":")).encode(), binary)
 
 
 def textured_glb_bytes() -> bytes:

@@ -37,7 +37,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 from urllib.parse import quote
@@ -47,6 +46,7 @@ from pxr import Gf, Usd, UsdGeom, UsdShade, UsdSkel
 
 from usdrig.core.version import __version__
 from usdrig.errors import OutputError
+from usdrig.io.gltf_document import glb_container
 from usdrig.io.look import Look, Material, TextureRef
 from usdrig.usd.look import texture_files, uv_name
 from usdrig.usd.stage import (
@@ -733,14 +733,7 @@ def _animation(
 
 def encode_glb(asset: GltfAsset) -> bytes:
     """The GLB container: header, JSON chunk (space-padded), BIN chunk (zero-padded)."""
-    text = asset.json_bytes()
-    text += b" " * (-len(text) % 4)
-    binary = asset.binary + b"\0" * (-len(asset.binary) % 4)
-    total = 12 + 8 + len(text) + (8 + len(binary) if binary else 0)
-    parts = [struct.pack("<4sII", b"glTF", 2, total), struct.pack("<I4s", len(text), b"JSON"), text]
-    if binary:
-        parts += [struct.pack("<I4s", len(binary), b"BIN\0"), binary]
-    return b"".join(parts)
+    return glb_container(asset.json_bytes(), asset.binary)
 
 
 def save_gltf(
