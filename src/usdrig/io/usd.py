@@ -74,8 +74,8 @@ from usdrig.io.usd_open import (
     USD_EXTENSIONS,
     _clean,
     _open,
-    _summarise_tf_error,
     trapped_diagnostics,
+    usd_failed,
 )
 
 __all__ = ["USD_EXTENSIONS", "read_usd", "triangulate"]
@@ -123,13 +123,7 @@ def read_usd(source: str | os.PathLike[str] | Usd.Stage, read: ReadOptions = DEF
         try:
             scene = _read_stage(stage, file, fmt, warnings, read)
         except Tf.ErrorException as exc:  # a composition error met while reading prims
-            where, what = _summarise_tf_error(exc)
-            raise UsdInputError(
-                f"USD cannot read it: {what}",
-                file=file,
-                where=where,
-                hint="fix the file; usdcat or usdview show USD's full diagnostics",
-            ) from None
+            raise usd_failed(exc, file, "read") from None
     # USD's own diagnostics are known only once the trap closes.
     extra = tuple(d for d in diagnostics if d not in scene.warnings)
     return replace(scene, warnings=scene.warnings + extra) if extra else scene

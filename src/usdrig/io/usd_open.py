@@ -62,13 +62,7 @@ def _open(
     try:
         stage = Usd.Stage.Open(str(path), Usd.Stage.LoadAll)
     except Exception as exc:  # pxr raises Tf.ErrorException; nothing from it may escape raw
-        where, what = _summarise_tf_error(exc)
-        raise UsdInputError(
-            f"USD cannot open it: {what}",
-            file=path,
-            where=where,
-            hint="fix the file; usdcat or usdview show USD's full diagnostics",
-        ) from None
+        raise usd_failed(exc, str(path), "open") from None
     if stage is None:
         raise UsdInputError("USD cannot open it", file=path, hint="check it is a USD file")
     if confine:
@@ -100,6 +94,17 @@ def _clean(text: str) -> str:
     text = _POINTER.sub("", text)
     text = _INSTANTIATING.sub("", text)
     return " ".join(text.split())
+
+
+def usd_failed(exc: Exception, file: str, doing: str) -> UsdInputError:
+    """The one-line error of a Tf.ErrorException met while USD *doing* ("open", "read") *file*."""
+    where, what = _summarise_tf_error(exc)
+    return UsdInputError(
+        f"USD cannot {doing} it: {what}",
+        file=file,
+        where=where,
+        hint="fix the file; usdcat or usdview show USD's full diagnostics",
+    )
 
 
 def _summarise_tf_error(exc: Exception) -> tuple[str | None, str]:
