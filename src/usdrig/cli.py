@@ -136,36 +136,27 @@ def _add_read(
             help="USD: every layer the stage composes must resolve inside DIR, checked "
             "before it is read (repeatable); by default USD references are free",
         )
-    g.add_argument(
-        "--max-file-mb",
-        type=_positive_float,
-        default=d.max_file_mb,
-        metavar="MB",
-        help=f"largest input file (default {d.max_file_mb:g})",
-    )
-    if model:
-        g.add_argument(
-            "--max-triangles",
-            type=_positive_int,
-            default=d.max_triangles,
-            metavar="N",
-            help=f"most triangles of a model (default {d.max_triangles})",
-        )
-    if clip:
-        g.add_argument(
-            "--max-joints",
-            type=_positive_int,
-            default=d.max_joints,
-            metavar="N",
-            help=f"most joints of a clip (default {d.max_joints})",
-        )
-        g.add_argument(
-            "--max-frames",
-            type=_positive_int,
-            default=d.max_frames,
-            metavar="N",
-            help=f"most frames of a clip (default {d.max_frames})",
-        )
+    for field, metavar, what, wanted in _LIMITS:
+        if wanted in ("any", "model" if model else "", "clip" if clip else ""):
+            default = getattr(d, field)
+            real = isinstance(default, float)
+            g.add_argument(
+                "--" + field.replace("_", "-"),
+                type=_positive_float if real else _positive_int,
+                default=default,
+                metavar=metavar,
+                help=f"{what} (default {default:g})" if real else f"{what} (default {default})",
+            )
+
+
+# The size limits of ReadOptions on the command line: (field, metavar, help,
+# the inputs they are for: "any", "model" or "clip").
+_LIMITS = (
+    ("max_file_mb", "MB", "largest input file", "any"),
+    ("max_triangles", "N", "most triangles of a model", "model"),
+    ("max_joints", "N", "most joints of a clip", "clip"),
+    ("max_frames", "N", "most frames of a clip", "clip"),
+)
 
 
 def _read_options(args: argparse.Namespace):
@@ -176,10 +167,7 @@ def _read_options(args: argparse.Namespace):
     return ReadOptions(
         allow_paths=tuple(getattr(args, "allow_path", ())),
         confine=tuple(getattr(args, "confine", ())),
-        max_file_mb=getattr(args, "max_file_mb", d.max_file_mb),
-        max_triangles=getattr(args, "max_triangles", d.max_triangles),
-        max_joints=getattr(args, "max_joints", d.max_joints),
-        max_frames=getattr(args, "max_frames", d.max_frames),
+        **{field: getattr(args, field, getattr(d, field)) for field, *_ in _LIMITS},
     )
 
 
