@@ -470,7 +470,8 @@ def stage_to_gltf(
         for i, mat in enumerate(look.materials):
             by_source[mat.where] = i
             materials.append(_material_json(mat, texture, ext_used))
-    preview_of: dict[str, int] = {}  # material path (and display colour) -> index
+    # (material path, display colour) -> material index
+    preview_of: dict[tuple[str, tuple[float, ...] | None], int] = {}
     color_of: dict[tuple[float, ...], int] = {}
 
     def material_of(prim: Usd.Prim, color: np.ndarray | None) -> int | None:
@@ -479,13 +480,11 @@ def stage_to_gltf(
             source = bound.GetPrim().GetCustomDataByKey("usdrig:source")
             if source in by_source:
                 return by_source[source]
-            path = str(bound.GetPath())
-            if color is not None:
-                path += repr(tuple(float(x) for x in color))
-            if path not in preview_of:
-                preview_of[path] = len(materials)
+            key = (str(bound.GetPath()), None if color is None else tuple(color.tolist()))
+            if key not in preview_of:
+                preview_of[key] = len(materials)
                 materials.append(_preview_material(bound, color))
-            return preview_of[path]
+            return preview_of[key]
         if color is None or np.all(color == 1.0):
             return None  # glTF's default material is white too
         key = tuple(float(x) for x in color)
