@@ -408,3 +408,18 @@ def test_write_demo_inputs_reports_an_unusable_folder(tmp_path: Path) -> None:
     assert "\n" not in msg
     assert msg.startswith(f"{blocker}: cannot create the folder")
     assert "give a folder you can write to" in msg
+
+
+def test_demo_inputs_are_readable_by_all(tmp_path: Path) -> None:
+    """Like every output, the demo's inputs are 0644 (a private temporary file renamed was 0600)."""
+    import os
+    import stat
+
+    from usdrig.demo import write_demo_inputs
+
+    old = os.umask(0o022)
+    try:
+        for f in write_demo_inputs(tmp_path):
+            assert stat.S_IMODE(f.stat().st_mode) == 0o644
+    finally:
+        os.umask(old)

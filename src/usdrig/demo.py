@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from io import StringIO
 from pathlib import Path
 from typing import NamedTuple
@@ -578,33 +577,13 @@ def walk_bvh_text(frames: int = 60, fps: float = 30.0) -> str:
 # --------------------------------------------------------------------------- files
 
 
-def _write_atomic(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder."""
-    tmp = None
-    try:
-        with tempfile.NamedTemporaryFile(
-            dir=path.parent, prefix=f".{path.name}.", suffix=".tmp", delete=False
-        ) as f:
-            tmp = Path(f.name)
-            f.write(data)
-        os.replace(tmp, path)
-    except OSError as err:
-        if tmp is not None:
-            tmp.unlink(missing_ok=True)
-        raise OutputPathError(
-            f"cannot write the demo input: {err.strerror or err}",
-            file=path,
-            hint="check that the folder is writable and the disk is not full",
-        ) from err
-
-
 def write_demo_inputs(
     folder: str | os.PathLike[str], *, frames: int = 60, fps: float = 30.0
 ) -> tuple[Path, Path]:
     """Write ``robot.glb`` and ``walk.bvh`` into ``folder`` (created if missing).
 
     Each file is written to a temporary file in ``folder`` and then renamed, so
-    a reader never sees half a file.
+    a reader never sees half a file; like every output, readable by all (0644).
 
     Parameters
     ----------
@@ -627,7 +606,9 @@ def write_demo_inputs(
             file=out,
             hint="give a folder you can write to",
         ) from err
+    from usdrig.usd.stage import write_bytes_atomic  # (pxr: only when writing)
+
     robot, walk = out / "robot.glb", out / "walk.bvh"
-    _write_atomic(robot, robot_glb_bytes())
-    _write_atomic(walk, walk_bvh_text(frames, fps).encode("ascii"))
+    write_bytes_atomic(robot, robot_glb_bytes())
+    write_bytes_atomic(walk, walk_bvh_text(frames, fps).encode("ascii"))
     return robot, walk
