@@ -70,6 +70,7 @@ from usdrig import hooks as _hooks
 from usdrig.batch.tasks import Row as BatchRow
 from usdrig.batch.tasks import Task as BatchTask
 from usdrig.checks.validate import Finding, validate_file, validate_stage
+from usdrig.core.files import write_text_atomic
 from usdrig.core.paths import refuse_output_over_inputs
 from usdrig.errors import InputError, OutputError, OutputPathError, UsdrigError
 from usdrig.io import ReadOptions, load_motion, load_scene
@@ -90,7 +91,6 @@ from usdrig.usd.stage import (
     check_output_path,
     save_stage,
     texture_folder,
-    write_text_atomic,
 )
 
 __all__ = [

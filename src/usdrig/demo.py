@@ -26,8 +26,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from usdrig.core.files import write_bytes_atomic
+from usdrig.core.glb import glb_container
 from usdrig.errors import OutputPathError
-from usdrig.io.gltf_document import glb_container
 
 # Where neighbouring parts meet, each reaches this far into the other (metres).
 # 5 mm is 1-2 % of a limb part: enough for any contact epsilon to see the
@@ -606,8 +607,6 @@ def write_demo_inputs(
             file=out,
             hint="give a folder you can write to",
         ) from err
-    from usdrig.usd.stage import write_bytes_atomic  # (pxr: only when writing)
-
     robot, walk = out / "robot.glb", out / "walk.bvh"
     write_bytes_atomic(robot, robot_glb_bytes())
     write_bytes_atomic(walk, walk_bvh_text(frames, fps).encode("ascii"))

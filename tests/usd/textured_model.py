@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from usdrig import demo
-from usdrig.io.gltf_document import glb_container
+from usdrig.core.glb import glb_container
 
 TRANSFORM = {"offset": [0.25, 0.1], "rotation": 0.3, "scale": [2.0, 0.5]}
 MATERIALS = [

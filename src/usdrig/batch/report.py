@@ -18,7 +18,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from usdrig.batch.tasks import STATUSES, Row
-from usdrig.usd.stage import write_text_atomic
+from usdrig.core.files import write_text_atomic
 
 __all__ = ["CSV_COLUMNS", "previous_rows", "write_report"]
 

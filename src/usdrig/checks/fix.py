@@ -36,9 +36,10 @@ from pxr import Sdf, Usd, UsdGeom, UsdSkel, UsdUtils, Vt
 
 from usdrig.checks.base import _WEIGHTS, _authored, not_normalised, skel_properties, weight_groups
 from usdrig.checks.validate import open_stage
+from usdrig.core.files import replacing, write_failed
 from usdrig.core.paths import refuse_output_over_inputs
 from usdrig.errors import OutputError, OutputPathError
-from usdrig.usd.stage import check_output_path, replacing, write_failed
+from usdrig.usd.stage import check_output_path
 
 __all__ = ["Change", "FixResult", "default_output", "fix_file", "fix_stage"]
 

@@ -36,25 +36,6 @@ _CHUNK_JSON = 0x4E4F534A
 _CHUNK_BIN = 0x004E4942
 
 
-def glb_container(text: bytes, binary: bytes) -> bytes:
-    """A GLB file (glTF 2.0's binary container) of a JSON document's bytes and its buffer 0.
-
-    The header, the JSON chunk padded to 4 bytes with spaces and, unless
-    *binary* is empty, the BIN chunk padded with zeros.
-    """
-    text += b" " * (-len(text) % 4)
-    binary += b"\0" * (-len(binary) % 4)
-    total = _GLB_HEADER + _CHUNK_HEADER + len(text) + (_CHUNK_HEADER + len(binary) if binary else 0)
-    parts = [
-        struct.pack("<4sII", _GLB_MAGIC, 2, total),
-        struct.pack("<I4s", len(text), b"JSON"),
-        text,
-    ]
-    if binary:
-        parts += [struct.pack("<I4s", len(binary), b"BIN\0"), binary]
-    return b"".join(parts)
-
-
 _COMPONENT_DTYPES: dict[int, np.dtype] = {
     5120: np.dtype("i1"),
     5121: np.dtype("u1"),

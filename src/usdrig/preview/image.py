@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
+from usdrig.core.files import replacing, write_failed
 from usdrig.core.version import __version__
 from usdrig.errors import OutputPathError
-from usdrig.usd.stage import replacing, write_failed
 
 __all__ = ["IMAGE_EXTENSIONS", "check_image_path", "write_image"]
 

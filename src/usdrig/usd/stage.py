@@ -2,9 +2,9 @@
 
 A stage gets its up axis, metres per unit, default prim, time-code metadata and a
 ``creator`` entry in ``customLayerData`` (the convention of NVIDIA's
-usd-exchange). It is saved atomically: exported to a temporary file beside the
-target, then renamed over it, so a failure leaves no partial file and leaves an
-existing output untouched.
+usd-exchange). It is saved atomically (:func:`usdrig.core.files.replacing`):
+exported to a temporary file beside the target, then renamed over it, so a
+failure leaves no partial file and leaves an existing output untouched.
 """
 
 from __future__ import annotations
@@ -13,13 +13,19 @@ import os
 import shutil
 import tempfile
 import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 from pxr import Sdf, Usd, UsdGeom
 
+from usdrig.core.files import (
+    remove_quietly,
+    replacing,
+    temp_beside,
+    write_bytes_atomic,
+    write_failed,
+)
 from usdrig.core.version import __version__
 from usdrig.errors import OutputError, OutputPathError
 
@@ -61,68 +67,6 @@ def check_output_path(path: str | os.PathLike[str], *, gltf: bool = False) -> Pa
     if not parent.is_dir():
         raise OutputPathError("output folder does not exist", file=p, hint=f"create {parent} first")
     return p
-
-
-def temp_beside(target: Path) -> str:
-    """A new empty temporary file in *target*'s folder (for an atomic rename over *target*).
-
-    A folder that cannot be written is an :class:`~usdrig.errors.OutputPathError`
-    (exit 2): nothing was written and an existing *target* is untouched.
-    """
-    folder = target.parent if str(target.parent) else Path(".")
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=target.suffix, dir=folder)
-    except OSError as exc:
-        raise OutputPathError(
-            f"cannot write in the output folder ({exc.strerror or exc})",
-            file=target,
-            hint="write to a folder you may write to",
-        ) from None
-    os.close(fd)
-    return tmp
-
-
-@contextmanager
-def replacing(
-    target: Path,
-    *,
-    mode: int = 0o644,
-    catch: type[Exception] | tuple[type[Exception], ...] = Exception,
-) -> Iterator[str]:
-    """A temporary file beside *target* for the ``with`` body to write; then renamed over it.
-
-    After the body the file gets *mode* (``mkstemp`` made it private) and
-    replaces *target* in one rename. If anything fails the temporary file is
-    removed and *target* is untouched: an :class:`~usdrig.errors.OutputError`
-    passes through, an error of a *catch* type (an Sdf/Tf or OS error
-    mid-write) becomes :func:`write_failed`'s one line, anything else
-    (an interrupt) is raised as it is.
-    """
-    tmp = temp_beside(target)
-    try:
-        yield tmp
-        os.chmod(tmp, mode)
-        os.replace(tmp, target)
-    except OutputError:
-        _remove_quietly(tmp)
-        raise
-    except catch as exc:
-        _remove_quietly(tmp)
-        raise write_failed(target, exc) from None
-    except BaseException:
-        _remove_quietly(tmp)
-        raise
-
-
-def write_failed(target: Path, exc: BaseException | str) -> OutputPathError:
-    """The one-line error of a write that failed midway (full disk, quota, I/O error)."""
-    what = exc if isinstance(exc, str) else (getattr(exc, "strerror", None) or str(exc))
-    what = " ".join(str(what).split())
-    return OutputPathError(
-        f"writing failed: {what}",
-        file=target,
-        hint="check the free disk space and quota; an existing file there is unchanged",
-    )
 
 
 def create_stage(settings: StageSettings, default_prim: str) -> Usd.Stage:
@@ -207,15 +151,15 @@ def save_files(target: Path, files: dict[str, bytes], write_main: Callable[[], o
         write_main()
     except BaseException:
         for file in created:
-            _remove_quietly(str(file))
+            remove_quietly(str(file))
         for file, backup in backups:
             try:
                 os.replace(backup, file)
             except OSError:
-                _remove_quietly(backup)
+                remove_quietly(backup)
         raise
     for _file, backup in backups:
-        _remove_quietly(backup)
+        remove_quietly(backup)
 
 
 def _export_layer(stage: Usd.Stage, target: Path) -> None:
@@ -274,14 +218,6 @@ def _fix_time(file: Path) -> None:
     os.utime(file, (_PACKAGE_TIME, _PACKAGE_TIME))
 
 
-def write_bytes_atomic(path: str | os.PathLike[str], data: bytes) -> Path:
-    """Write *data* to *path* through a temporary file in the same folder."""
-    target = Path(path)
-    with replacing(target, catch=OSError) as tmp, open(tmp, "wb") as fh:
-        fh.write(data)
-    return target
-
-
 def canonical_layer(layer: Sdf.Layer) -> Sdf.Layer:
     """A copy of *layer* rebuilt from its text, so that a crate file of it is reproducible.
 
@@ -295,24 +231,6 @@ def canonical_layer(layer: Sdf.Layer) -> Sdf.Layer:
     if not copy.ImportFromString(layer.ExportToString()):
         raise OutputError("USD could not re-read its own text export", file=layer.identifier)
     return copy
-
-
-def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
-    """Write *text* (UTF-8) to *path* through a temporary file in the same folder."""
-    target = Path(path)
-    with (
-        replacing(target, catch=OSError) as tmp,
-        open(tmp, "w", encoding="utf-8", newline="\n") as fh,
-    ):
-        fh.write(text)
-    return target
-
-
-def _remove_quietly(path: str) -> None:
-    try:
-        os.unlink(path)
-    except OSError:
-        pass
 
 
 def new_layer_prim(layer: Sdf.Layer, path: str, type_name: str) -> Sdf.PrimSpec:

@@ -44,9 +44,10 @@ from urllib.parse import quote
 import numpy as np
 from pxr import Gf, Usd, UsdGeom, UsdShade, UsdSkel
 
+from usdrig.core.files import write_bytes_atomic
+from usdrig.core.glb import glb_container
 from usdrig.core.version import __version__
 from usdrig.errors import OutputError
-from usdrig.io.gltf_document import glb_container
 from usdrig.io.look import Look, Material, TextureRef
 from usdrig.usd.look import texture_files, uv_name
 from usdrig.usd.stage import (
@@ -54,7 +55,6 @@ from usdrig.usd.stage import (
     check_output_path,
     save_files,
     texture_folder,
-    write_bytes_atomic,
 )
 
 __all__ = ["GLTF_EXTENSIONS", "GltfAsset", "encode_glb", "save_gltf", "stage_to_gltf"]
