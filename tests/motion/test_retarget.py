@@ -10,7 +10,7 @@ from usdrig.io import load_motion, load_scene
 from usdrig.motion.animate import animate, low_resolution_tree
 from usdrig.motion.frame import joint_side, reference_positions
 from usdrig.motion.kinematics import world_positions
-from usdrig.motion.retarget import _limb_head, _limb_joints, _span_start
+from usdrig.motion.retarget import _descendant_matrix, _limb_joints, _turn_start
 from usdrig.rig.build import rig_model
 from usdrig.rig.components import split
 
@@ -36,6 +36,16 @@ def bone_vectors_agree(an, motion, details) -> tuple[float, int]:
     src = an.motion_joints[np.maximum(an.mapping.source, 0)]
     pos = world_positions(motion) @ an.motion_frame.rotation.T
     w_pos = an.retargeted.world_positions
+    sk = motion.skeleton
+    limb = _limb_joints(sk, reference_positions(motion, an.motion_frame), an.motion_frame.height)
+    # The clip joint each driven rig joint turns with and points from
+    # (retarget._turn_start): parents first.
+    source = np.where(an.mapping.source >= 0, src, -1)
+    starts = np.full(rig.n_joints, -1, np.int64)
+    is_desc = _descendant_matrix(sk.parents)
+    for t in range(rig.n_joints):
+        if source[t] >= 0:
+            starts[t] = _turn_start(t, rig.joint_parents, source, starts, sk.parents, limb, is_desc)
     worst, checked = 0.0, 0
     for c in range(1, rig.n_joints):
         p = int(rig.joint_parents[c])
@@ -43,22 +53,12 @@ def bone_vectors_agree(an, motion, details) -> tuple[float, int]:
             continue
         if n_kids[p] != 1 or joint_side(motion.skeleton.names[src[p]]) is None:
             continue  # several bones, or a trunk joint (rotation change only)
-        sk = motion.skeleton
         a = int(src[c])
         while a >= 0 and a != src[p]:
             a = int(sk.parents[a])
         if a != src[p]:
             continue  # the child's clip joint does not descend from the parent's
-        # A joint standing for a chain of clip limb joints points along the
-        # whole chain, from its first limb joint (retarget._span_start), unless
-        # it is on its limb's first or second joint (retarget._limb_head).
-        gp = int(rig.joint_parents[p])
-        limb = _limb_joints(
-            sk, reference_positions(motion, an.motion_frame), an.motion_frame.height
-        )
-        start = int(src[p])
-        if limb[start] and not _limb_head(start, sk.parents, limb):
-            start = _span_start(start, int(src[gp]) if gp >= 0 else -1, sk.parents, limb)
+        start = int(starts[p])
         ours = w_pos[:, c] - w_pos[:, p]
         theirs = pos[:, src[c]] - pos[:, start]
         cos = np.einsum("fi,fi->f", ours, theirs) / (
@@ -237,3 +237,36 @@ def _descends(sk, j: int, a: int) -> bool:
             return True
         j = int(sk.parents[j])
     return False
+
+
+def test_a_toys_shoe_turns_like_the_clips_foot(shared_data) -> None:
+    """The Kenney mini's leg is one part on the clip's thigh, its shoe another on the
+    clip's foot: the leg's bone (hip to ankle) points along the clip's thigh and shin,
+    so the knee the rig has no part for is the leg's, and the shoe turns like the
+    clip's foot and points from it to the toes' end. Before, it turned like the knee
+    and pointed along the shin, tipping the shoe toes-down: 47 and 40 degrees off the
+    clip's foot in the CMU walk (rigeval's fidelity); within a few degrees now."""
+    model = shared_data / "meshes" / "kenney-mini" / "character-male-a.glb"
+    clip = load_motion(shared_data / "motion" / "clips" / "cmu_12_01_walk.bvh")
+    details = rig_model(split(load_scene(model), "islands"))
+    an = animate(details, clip, joint_limits="none")
+    rig, rf, sk = an.rig, an.rig_frame, clip.skeleton
+    pos = world_positions(clip, end_sites=True) @ an.motion_frame.rotation.T
+    ends_of = sk.end_site_parents
+    checked = 0
+    for t, s in enumerate(an.mapping.source_names):
+        if not s or "Foot" not in s and "Toe" not in s or (rig.joint_parents == t).any():
+            continue  # the shoes: leaves on the clip's foot or toes
+        j = sk.names.index(s)
+        below = [e for e in range(len(ends_of)) if ends_of[e] == j or _descends(sk, ends_of[e], j)]
+        theirs = pos[:, sk.n_joints + np.array(below)].mean(axis=1) - pos[:, j]
+        ours = np.einsum(
+            "fij,j->fi", an.retargeted.world_rotations[:, t], rf.centroids[t] - rf.pivots[t]
+        )
+        cos = np.einsum("fi,fi->f", ours, theirs) / (
+            np.linalg.norm(ours, axis=1) * np.linalg.norm(theirs, axis=1)
+        )
+        angle = np.degrees(np.arccos(np.clip(cos, -1, 1)))
+        assert np.median(angle) < 10.0, (rig.joint_names[t], s, np.median(angle))
+        checked += 1
+    assert checked == 2

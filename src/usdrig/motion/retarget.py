@@ -215,6 +215,7 @@ def retarget(
     hold = tolerances.ATTACHMENT_TOLERANCE * rig_frame_.height
     kept = np.ones((k, f))
     held_deg = np.zeros(k)
+    starts = np.full(k, -1, np.int64)  # the clip joint each driven rig joint turns with
     # Joint limits are solved 30 times a second and interpolated between.
     stride = max(1, round(motion.fps / 30.0))
     for t in range(k):
@@ -223,12 +224,8 @@ def retarget(
         if s < 0:
             w_rot[t] = w_rot[p] if p >= 0 else np.eye(3)
         else:
-            # A rig limb joint that stands for a chain of clip limb joints (a toy's
-            # one-part arm for the clip's shoulder to fingers) turns with the
-            # chain's first joint and points along the whole chain.
-            start = s
-            if limb[s] and not _limb_head(s, sk.parents, limb):
-                start = _span_start(s, int(src[p]) if p >= 0 else -1, sk.parents, limb)
+            start = _turn_start(t, rig.joint_parents, src, starts, sk.parents, limb, is_desc)
+            starts[t] = start
             delta = mul33(rot[start], ref_rot[start].T)
             v, u_ref, u_now = _bone_vectors(
                 t,
@@ -401,6 +398,40 @@ def _limb_head(s: int, parents: np.ndarray, limb: np.ndarray) -> bool:
     """
     p = int(parents[s])
     return p < 0 or not limb[p] or int(parents[p]) < 0 or not limb[int(parents[p])]
+
+
+def _turn_start(
+    t: int,
+    rig_parents: np.ndarray,
+    src: np.ndarray,
+    starts: np.ndarray,
+    parents: np.ndarray,
+    limb: np.ndarray,
+    is_desc: np.ndarray,
+) -> int:
+    """The clip joint rig joint *t* (driven by ``src[t]``) turns with and points from.
+
+    A rig limb joint that stands for a chain of clip limb joints (a toy's
+    one-part arm for the clip's shoulder to fingers, its parent on the trunk)
+    turns with the chain's first limb joint and points along the whole chain
+    (:func:`_span_start`), unless it is on its limb's first or second joint
+    (:func:`_limb_head`). But when the nearest driven rig joint above is a limb
+    joint whose bone already points along the clip's chain down to ``src[t]``
+    (a toy's one-part leg on the clip's thigh, its shoe on the clip's foot), the
+    clip joints skipped between them (the knee) are that joint's: *t*'s pivot is
+    where ``src[t]`` is, and *t* turns like it. ``starts`` holds the answer for
+    the rig joints before *t* (parents come first).
+    """
+    s = int(src[t])
+    if not limb[s] or _limb_head(s, parents, limb):
+        return s
+    q = int(rig_parents[t])
+    while q >= 0 and src[q] < 0:
+        q = int(rig_parents[q])
+    if q >= 0 and limb[src[q]] and starts[q] >= 0 and is_desc[starts[q], s]:
+        return s
+    p = int(rig_parents[t])
+    return _span_start(s, int(src[p]) if p >= 0 else -1, parents, limb)
 
 
 def _span_start(s: int, s_parent: int, parents: np.ndarray, limb: np.ndarray) -> int:
