@@ -112,6 +112,10 @@ MAPPING_SIDE_PENALTY: float = 1.0
 MAPPING_GROUND_REACH: float = 0.05
 MAPPING_GROUND_PENALTY: float = 1.0
 # Clip poses the mapping tries besides the reference pose (usdrig.motion.animate).
+# Ours: among rig limbs competing for one clip limb (branches the
+# low-resolution tree folded into its root), one with less than this share of
+# the largest one's surface is an attachment (an eye, a pad), not the limb.
+MAPPING_MINOR_LIMB: float = 0.25
 MAPPING_POSES: int = 5
 # A part whose neighbours (two or more) all touch one host part too, with at
 # most this fraction of the host's area, collapses into the host (tufts of hair

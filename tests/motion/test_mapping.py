@@ -456,3 +456,26 @@ def test_a_root_part_off_the_mirror_plane_stays_the_hips() -> None:
     assert dict(zip(rig.names, m.source_names, strict=True))["root"] == "hips"
     for b in m.branches:  # on every branch, the right leg's too
         assert clip.names[dict(b.pairs)[0]] == "hips", (b.rig_leaf, b.pairs)
+
+
+@pytest.mark.parametrize("clip", ["bandai_kick.bvh", "jesse_dance.bvh"])
+def test_an_eye_is_not_an_arm(shared_data, clip: str) -> None:
+    """The KayKit Knight's eyes (Knight_Head_1..4, 0.1 to 0.3 % of its surface,
+    inside its helmet) are short branches off its head; in the kick and the dance
+    they had taken the clip's arms (cheaper per node) and its arms, with the shield
+    and the swords, followed the hips (semantic agreement 0.49 and 0.80). An
+    attachment that small is no limb: the arms take the arms."""
+    from usdrig.io import load_motion, load_scene
+    from usdrig.motion.animate import animate
+    from usdrig.motion.frame import joint_side
+    from usdrig.rig.build import rig_model
+    from usdrig.rig.components import split
+
+    model = shared_data / "meshes" / "kaykit-adventurers" / "Knight.glb"
+    details = rig_model(split(load_scene(model), "islands"))
+    an = animate(details, load_motion(shared_data / "motion" / "clips" / clip))
+    src = dict(zip(an.rig.joint_names, an.mapping.source_names, strict=True))
+    assert joint_side(src["Spike_Shield"]) == "L", src
+    assert joint_side(src["Knight_ArmRight"]) == "R", src
+    for eye in ("Knight_Head_1", "Knight_Head_2", "Knight_Head_3", "Knight_Head_4"):
+        assert src[eye] == "", src

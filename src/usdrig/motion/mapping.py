@@ -332,11 +332,43 @@ def map_skeletons(
         first = int(r_limb[int(r_br[i][-1])])
         return float(rig.positions[first, 1]) if first >= 0 else np.inf
 
+    # A group of branches that share no low-resolution limb and chose the same
+    # clip branch (see above) may hold several rig limbs competing for one clip
+    # limb. A clip's arm or leg (a sided limb; a head is not) is a major part
+    # of its body: the cheapest branch (per node) wins, unless what it does not
+    # share with a branch of another rig limb (another first joint off the
+    # mirror plane) is less than MAPPING_MINOR_LIMB of what that one does not
+    # share with it: it is then an attachment (an eye, a pad, a tassel), not
+    # the limb (the KayKit Knight's eyes, inside its helmet, had taken the
+    # clip's arms from its arms in the kick: their short branches cost less per
+    # node). What a branch does not share starts no higher than its first joint
+    # off the mirror plane.
+    def own_share(i: int, j: int) -> float:
+        bi, bj = r_br[i], r_br[j]
+        first = int(r_limb[int(bi[-1])])
+        start = int(np.flatnonzero(bi == first)[0]) if first >= 0 else 0
+        n = min(len(bi), len(bj))
+        differ = np.flatnonzero(bi[:n] != bj[:n])
+        start = max(start, int(differ[0]) if differ.size else n)
+        return float(rig.share[bi[start:]].sum())
+
+    m_limb = _limb_roots(motion)
     kept = np.zeros(len(r_br), bool)
     for limb in sorted(set(limb_of)):
-        members = [i for i in range(len(r_br)) if limb_of[i] == limb and best[i][1] >= 0]
-        if members:
-            kept[min(members, key=rank)] = True
+        members = sorted(
+            (i for i in range(len(r_br)) if limb_of[i] == limb and best[i][1] >= 0), key=rank
+        )
+        if not members:
+            continue
+        win = members[0]
+        if limb >= len(low_br) and m_limb[int(m_br[best[win][1]][-1])] >= 0:
+            for i in members[1:]:
+                other_limb = r_limb[int(r_br[i][-1])] != r_limb[int(r_br[win][-1])]
+                if other_limb and own_share(win, i) < tolerances.MAPPING_MINOR_LIMB * own_share(
+                    i, win
+                ):
+                    win = i
+        kept[win] = True
 
     # Ours: a limb attached above the middle of the trunk's top joint (a toy's
     # ears, antennae or horns on its head) has no counterpart among a clip's
@@ -360,7 +392,6 @@ def map_skeletons(
     # eight legs walk with a biped's two); a cape or a tail reaching the ground
     # on the mirror plane is no leg. Without ground facts (trees made by hand)
     # the paper's sharing stands.
-    m_limb = _limb_roots(motion)
     if grounds_known:
         claimed: set[int] = set()
         for i in sorted(np.flatnonzero(kept).tolist(), key=lambda i: (attach_y(i), rank(i))):
