@@ -99,6 +99,10 @@ MAPPING_WEIGHTS: tuple[float, float, float, float, float] = (10.0, 2.0, 0.2, 1.0
 # mid-stride pose, and Leela's cockpit (no arms) took Bandai's right arm.
 MAPPING_SIDE_MARGIN: float = 0.02
 MAPPING_SIDE_PENALTY: float = 1.0
+# Ours: a rig joint whose parts reach at least this fraction as far on one side
+# of the mirror plane as on the other straddles it: it is on the plane whatever
+# its tip (usdrig.motion.trees.rig_sides).
+MAPPING_STRADDLE: float = 0.5
 # Ours: legs carry a body to the ground. A rig joint whose parts come within
 # MAPPING_GROUND_REACH of the height of the model's lowest point (rest pose),
 # and a clip joint with an end site that close to the lowest end site of the

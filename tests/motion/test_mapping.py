@@ -479,3 +479,53 @@ def test_an_eye_is_not_an_arm(shared_data, clip: str) -> None:
     assert joint_side(src["Knight_ArmRight"]) == "R", src
     for eye in ("Knight_Head_1", "Knight_Head_2", "Knight_Head_3", "Knight_Head_4"):
         assert src[eye] == "", src
+
+
+def test_a_part_straddling_the_mirror_plane_is_on_it() -> None:
+    """A torso whose centroid an antenna puts off the plane is on the plane; a leg
+    part that crosses it a little is on its side (rig_sides)."""
+    from usdrig.motion.trees import RigFrame, rig_sides
+
+    def box(x0: float, x1: float) -> np.ndarray:
+        return np.array([[x0, 0.0, 0.0], [x1, 1.0, 0.0]])
+
+    frame = RigFrame(
+        to_canonical=np.eye(3),
+        pivots=np.zeros((3, 3)),
+        centroids=np.zeros((3, 3)),
+        area=np.ones(3),
+        height=1.0,
+        ground=0.0,
+        centre=np.zeros(3),
+        support=(box(-0.15, 0.2), box(-0.01, 0.15), box(0.05, 0.2)),
+    )
+    tip_x = np.array([0.04, 0.08, 0.12])  # all beyond the side margin
+    np.testing.assert_array_equal(rig_sides(frame, tip_x), [0.0, 1.0, 1.0])
+    np.testing.assert_array_equal(rig_sides(frame, -tip_x), [0.0, -1.0, -1.0])
+
+
+def test_a_robot_whose_torso_leans_off_the_plane_maps_symmetrically(shared_data) -> None:
+    """RobotExpressive's head and torso are one part whose centroid is 2 % of its
+    height right of the mirror plane; as a right-side limb it made the right arm (a
+    child of it) part of that limb, and the rule for ears then left the arm to
+    follow the trunk while the left arm took the clip's (semantic agreement 0.774,
+    0.832 now). Its mirror twins now map alike: a joint named _L is driven iff its
+    _R twin is, each by the clip's joint on its side, in all three clips."""
+    from usdrig.io import load_motion, load_scene
+    from usdrig.motion.animate import animate
+    from usdrig.motion.frame import joint_side
+    from usdrig.rig.build import rig_model
+    from usdrig.rig.components import split
+
+    model = shared_data / "meshes" / "robot-expressive" / "RobotExpressive.glb"
+    details = rig_model(split(load_scene(model), "islands"))
+    for clip in ("cmu_12_01_walk.bvh", "bandai_kick.bvh", "jesse_dance.bvh"):
+        an = animate(details, load_motion(shared_data / "motion" / "clips" / clip))
+        src = dict(zip(an.rig.joint_names, an.mapping.source_names, strict=True))
+        twins = [n[:-2] for n in src if n.endswith("_L")]
+        assert len(twins) == 6, src
+        for base in twins:
+            left, right = src[base + "_L"], src[base + "_R"]
+            assert bool(left) == bool(right), (clip, base, src)
+            assert not left or (joint_side(left), joint_side(right)) == ("L", "R"), (clip, src)
+        assert src["Shoulder_L"] and src["Shoulder_R"], (clip, src)

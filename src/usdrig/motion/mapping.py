@@ -64,7 +64,7 @@ class BranchMatch:
     cost: float  # Q(i, j)
     pairs: tuple[tuple[int, int], ...]  # (rig node, animation node) assigned by the DP
     kept: bool  # survived the reduction to one mapping per low-resolution limb
-    limb: int  # index of its low-resolution branch
+    limb: int  # its low-resolution branch and side (see map_skeletons)
     # The next best animation branches: (leaf joint, Q), cheapest first.
     alternatives: tuple[tuple[str, float], ...] = ()
 
@@ -301,7 +301,11 @@ def map_skeletons(
     # most components with outside the low root. A rig branch that shares none
     # (the low-resolution graph folded its limb into the root, as it does with
     # George's arms and head) is grouped with the branches that chose the same
-    # animation branch: one head, one arm per clip arm.
+    # animation branch: one head, one arm per clip arm. Ours: branches on
+    # different sides of the mirror plane are different limbs even when they
+    # share a low-resolution branch (RobotExpressive's arms both hang from its
+    # head-and-torso part, which the low-resolution graph keeps out of its
+    # root: its left arm won the pair and its right arm followed the trunk).
     low_br = branches(low_parents)
     root_low = set(
         np.concatenate([rig_components[k] for k in np.flatnonzero(low_of_rig == 0)]).tolist()
@@ -311,14 +315,16 @@ def map_skeletons(
         joints = np.flatnonzero(np.isin(low_of_rig, lb))
         comps = np.concatenate([rig_components[k] for k in joints]) if len(joints) else []
         low_members.append(set(np.asarray(comps, np.int64).tolist()) - root_low)
-    limb_of = []
+    limb_of = []  # low branch x 3 + side + 1, or past 3 x len(low_br): by clip branch
+    folded = 3 * len(low_br)
     for i, rb in enumerate(r_br):
         comps = set(np.concatenate([rig_components[k] for k in rb]).tolist()) - root_low
         shared = [len(comps & s) for s in low_members]
         if shared and max(shared) > 0:
-            limb_of.append(int(np.argmax(shared)))
+            side = _branch_side(rb, r_side, r_limb)
+            limb_of.append(3 * int(np.argmax(shared)) + int(side) + 1)
         else:
-            limb_of.append(len(low_br) + max(best[i][1], 0))
+            limb_of.append(folded + max(best[i][1], 0))
 
     # Branches of one limb differ in length (a knee cap's branch stops where the
     # leg's goes on to the foot), and Q sums over nodes: they are compared by
@@ -361,7 +367,7 @@ def map_skeletons(
         if not members:
             continue
         win = members[0]
-        if limb >= len(low_br) and m_limb[int(m_br[best[win][1]][-1])] >= 0:
+        if limb >= folded and m_limb[int(m_br[best[win][1]][-1])] >= 0:
             for i in members[1:]:
                 other_limb = r_limb[int(r_br[i][-1])] != r_limb[int(r_br[win][-1])]
                 if other_limb and own_share(win, i) < tolerances.MAPPING_MINOR_LIMB * own_share(

@@ -33,6 +33,7 @@ __all__ = [
     "reference_pose",
     "rig_frame",
     "rig_grounded",
+    "rig_sides",
     "rig_map_tree",
 ]
 
@@ -178,14 +179,41 @@ def rig_map_tree(rig: Rig, frame: RigFrame) -> MapTree:
     total = float(frame.area.sum()) or 1.0
     # A joint's parts reach about twice as far from its pivot as their centroid.
     tips = frame.pivots + 2.0 * (frame.centroids - frame.pivots)
+    tips_n = (tips - origin) / frame.height
     return MapTree(
         names=rig.joint_names,
         parents=rig.joint_parents,
         positions=(frame.pivots - origin) / frame.height,
         share=frame.area / total,
-        tips=(tips - origin) / frame.height,
+        tips=tips_n,
         grounded=rig_grounded(frame),
+        sides=rig_sides(frame, tips_n[:, 0]),
     )
+
+
+def rig_sides(frame: RigFrame, tip_x: np.ndarray) -> np.ndarray:
+    """(K,) -1, 0 or +1: the side of the mirror plane each joint is on.
+
+    Its tip's side (beyond MAPPING_SIDE_MARGIN of the height), unless its parts
+    straddle the plane, reaching at least MAPPING_STRADDLE as far on one side
+    as on the other: a torso is on the plane even when an antenna or a turned
+    head puts its centroid off it (RobotExpressive's head-and-torso part, 2 %
+    of its height right of the plane, had made its right arm a second limb of
+    the trunk's right side and cost it its mapping).
+    """
+    side = np.where(np.abs(tip_x) > tolerances.MAPPING_SIDE_MARGIN, np.sign(tip_x), 0.0)
+    for j, pts in enumerate(frame.support):
+        if side[j] == 0 or pts.shape[0] == 0:
+            continue
+        x = pts[:, 0] - frame.centre[0]
+        left, right = float(x.max()), float(-x.min())
+        if (
+            left > 0
+            and right > 0
+            and min(left, right) >= tolerances.MAPPING_STRADDLE * max(left, right)
+        ):
+            side[j] = 0.0
+    return side
 
 
 def rig_grounded(frame: RigFrame) -> np.ndarray:
