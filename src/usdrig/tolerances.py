@@ -120,6 +120,11 @@ MAPPING_GROUND_PENALTY: float = 1.0
 # low-resolution tree folded into its root), one with less than this share of
 # the largest one's surface is an attachment (an eye, a pad), not the limb.
 MAPPING_MINOR_LIMB: float = 0.25
+# Ours: a rig limb's geometry (its first joint's subtree) must be at least this
+# much longer along its longest principal axis than along its shortest: a ball
+# measures 1.04 (from the support points), the shortest limb of the shared
+# characters (a Kenney mini's leg) 1.39 (usdrig.motion.trees.subtree_elongation).
+MAPPING_LIMB_ELONGATION: float = 1.2
 MAPPING_POSES: int = 5
 # A part whose neighbours (two or more) all touch one host part too, with at
 # most this fraction of the host's area, collapses into the host (tufts of hair

@@ -529,3 +529,35 @@ def test_a_robot_whose_torso_leans_off_the_plane_maps_symmetrically(shared_data)
             assert bool(left) == bool(right), (clip, base, src)
             assert not left or (joint_side(left), joint_side(right)) == ("L", "R"), (clip, src)
         assert src["Shoulder_L"] and src["Shoulder_R"], (clip, src)
+
+
+def test_elongation_of_a_ball_and_a_rod() -> None:
+    """subtree_elongation: a ball's 26 extreme points measure about 1, a rod 4 times
+    longer than thick about 4, and a joint counts its whole subtree."""
+    from usdrig.motion.trees import _DIRECTIONS, subtree_elongation
+
+    unit = _DIRECTIONS / np.linalg.norm(_DIRECTIONS, axis=1, keepdims=True)
+    ball = unit * 0.5
+    rod = np.concatenate([unit * 0.5 + [0.0, 0.0, z] for z in (0.0, 1.0, 2.0, 3.0)])
+    parents = np.array([-1, 0, 1])
+    got = subtree_elongation(parents, (ball, ball + [0.0, 0.0, 1.0], ball + [0.0, 0.0, 2.0]))
+    assert got[2] == pytest.approx(1.0, abs=0.05)  # one ball
+    assert got[0] > got[1] > 1.5  # three balls in a row, two balls in a row
+    assert subtree_elongation(np.array([-1]), (rod,))[0] == pytest.approx(4.0, rel=0.1)
+
+
+def test_balls_on_the_body_are_no_arms(shared_data) -> None:
+    """The cyberpunk walker has two spheres on its front (its artist keeps them rigid
+    with the body); by position they had taken the clip's arms (semantic agreement
+    0.751 in all three clips, 0.916 now): a ball is no limb and follows the body."""
+    from usdrig.io import load_motion, load_scene
+    from usdrig.motion.animate import animate
+    from usdrig.rig.build import rig_model
+    from usdrig.rig.components import split
+
+    model = shared_data / "meshes" / "quaternius-cyberpunk" / "Enemy_Large.glb"
+    details = rig_model(split(load_scene(model), "islands"))
+    for clip in ("cmu_12_01_walk.bvh", "bandai_kick.bvh", "jesse_dance.bvh"):
+        an = animate(details, load_motion(shared_data / "motion" / "clips" / clip))
+        src = dict(zip(an.rig.joint_names, an.mapping.source_names, strict=True))
+        assert src["Sphere_1"] == "" and src["Sphere_2"] == "", (clip, src)

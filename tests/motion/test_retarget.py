@@ -5,7 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from conftest import rigeval
 from usdrig import demo
+from usdrig.api import rig
 from usdrig.io import load_motion, load_scene
 from usdrig.motion.animate import animate, low_resolution_tree
 from usdrig.motion.frame import joint_side, reference_positions
@@ -270,3 +272,32 @@ def test_a_toys_shoe_turns_like_the_clips_foot(shared_data) -> None:
         assert np.median(angle) < 10.0, (rig.joint_names[t], s, np.median(angle))
         checked += 1
     assert checked == 2
+
+
+def test_a_chunk_centroid_counts_the_undriven_joints_below() -> None:
+    """A driven joint moves its undriven descendants rigidly: its chunk's centroid
+    weighs their parts by area; a driven descendant starts a chunk of its own."""
+    from usdrig.motion.retarget import _chunk_centroids
+
+    parents = np.array([-1, 0, 1, 2, 1])
+    src = np.array([0, 3, -1, -1, 5])  # joints 2 and 3 follow joint 1; joint 4 is driven
+    cen = np.array([[0.0, 0, 0], [1, 0, 0], [1, -1, 0], [1, -3, 0], [5, 5, 5]])
+    area = np.array([1.0, 1.0, 2.0, 1.0, 1.0])
+    out = _chunk_centroids(parents, src, cen, area)
+    np.testing.assert_allclose(out[1], [1.0, -5.0 / 4.0, 0.0])
+    np.testing.assert_allclose(out[[0, 4]], cen[[0, 4]])
+
+
+def test_a_leaf_chunk_points_where_the_clips_chain_points(shared_data, tmp_path) -> None:
+    """The cyberpunk walker's leg ends in three joints below its knee, and the
+    mapping drives the first one with the clip's toes: its chunk (its part, the shin
+    and the foot below it) hangs down while its own part points sideways. Aligned by
+    its own part, that chunk was 76 degrees off the clip's toes all through the
+    dance; aligned by the chunk, rigeval measures every chunk within 30 degrees."""
+    model = shared_data / "meshes" / "quaternius-cyberpunk" / "Enemy_Large.glb"
+    clip = shared_data / "motion" / "clips" / "jesse_dance.bvh"
+    out = tmp_path / "dance.usdc"
+    rig(model, clip, output=out)
+    fid = rigeval(shared_data, out, motion=clip)["fidelity"]
+    assert fid["angle_median_deg"] <= 10.0, fid
+    assert fid["chunks_within_30deg"] == 1.0, fid

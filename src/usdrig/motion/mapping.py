@@ -387,6 +387,16 @@ def map_skeletons(
             if first >= 0 and rig.parents[first] == top and rig.positions[first, 1] > centre_y:
                 kept[i] = False
 
+    # Ours: a limb reaches away from the trunk, so its geometry is longer than it
+    # is thick; a ball or a cube on the body (the cyberpunk walker's two
+    # spheres on its front, which its artist keeps rigid with the body) is no
+    # limb: it follows its parent.
+    if rig.elongation is not None:
+        for i in np.flatnonzero(kept).tolist():
+            first = int(r_limb[int(r_br[i][-1])])
+            if first >= 0 and rig.elongation[first] < tolerances.MAPPING_LIMB_ELONGATION:
+                kept[i] = False
+
     # Ours: one rig limb per clip limb. A clip limb (an arm, a leg: the subtree
     # from its first joint off the mirror plane) drives one rig limb; another
     # rig limb that chose it has no counterpart in the clip and follows its

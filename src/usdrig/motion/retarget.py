@@ -9,8 +9,9 @@ For a rig joint t driven by animation joint s:
 - its *bone vectors* v_k run from t's pivot to the pivots of its nearest mapped
   descendants d_k whose animation joints descend from s; the matching
   animation vectors u_k(f) run from s to those joints at frame f. A mapped leaf
-  uses the vector from its pivot to its geometry's centroid, matched with s's
-  own bone (to its children or end site).
+  uses the vector from its pivot to the centroid of its rigid chunk (its parts
+  and those of the undriven joints below it), matched with the clip's chain
+  from s to the mean of its end sites.
 - rest alignment C_t: the rotation closest to identity that turns the v_k onto
   the u_k of the clip's reference pose (a T-pose clip on an A-pose model turns
   the model's arms up to the clip's first);
@@ -216,6 +217,7 @@ def retarget(
     kept = np.ones((k, f))
     held_deg = np.zeros(k)
     starts = np.full(k, -1, np.int64)  # the clip joint each driven rig joint turns with
+    chunk_cen = _chunk_centroids(rig.joint_parents, src, rig_frame_.centroids, rig_frame_.area)
     # Joint limits are solved 30 times a second and interpolated between.
     stride = max(1, round(motion.fps / 30.0))
     for t in range(k):
@@ -234,7 +236,7 @@ def retarget(
                 src,
                 is_desc,
                 piv,
-                rig_frame_.centroids,
+                chunk_cen,
                 sk,
                 pos,
                 ends,
@@ -398,6 +400,32 @@ def _limb_head(s: int, parents: np.ndarray, limb: np.ndarray) -> bool:
     """
     p = int(parents[s])
     return p < 0 or not limb[p] or int(parents[p]) < 0 or not limb[int(parents[p])]
+
+
+def _chunk_centroids(
+    parents: np.ndarray, src: np.ndarray, centroids: np.ndarray, area: np.ndarray
+) -> np.ndarray:
+    """(K, 3) the area-weighted centroid of each joint's rigid chunk.
+
+    A driven joint moves its own parts and those of the undriven joints below
+    it (they follow their parent): that is the limb the eye sees, and what a
+    rig leaf's direction must point along (the cyberpunk walker's knee joint on
+    the clip's toes carries its shin and foot: its own part pointed sideways
+    while the chunk hung down, 90 degrees off the clip's toes in the dance).
+    """
+    k = parents.shape[0]
+    owner = np.arange(k)
+    for t in range(1, k):
+        if src[t] < 0:
+            owner[t] = owner[parents[t]]
+    w = np.bincount(owner, weights=area, minlength=k)
+    out = np.zeros((k, 3))
+    for a in range(3):
+        out[:, a] = np.bincount(owner, weights=area * centroids[:, a], minlength=k)
+    have = w > 0
+    out[have] /= w[have, None]
+    out[~have] = centroids[~have]
+    return out
 
 
 def _turn_start(

@@ -34,6 +34,7 @@ __all__ = [
     "rig_frame",
     "rig_grounded",
     "rig_sides",
+    "subtree_elongation",
     "rig_map_tree",
 ]
 
@@ -55,6 +56,9 @@ class MapTree:
     # (N,) bool: the node's geometry (rig) or end site (clip) reaches the ground
     # in the standing pose (tolerances.MAPPING_GROUND_REACH). None: unknown.
     grounded: np.ndarray | None = None
+    # (N,) rig: the longest principal extent of the geometry of each node's
+    # subtree over its shortest (1: a ball or a cube). None: unknown (a clip).
+    elongation: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.names)
@@ -64,6 +68,8 @@ class MapTree:
             raise ValueError("MapTree tips must be (N, 3)")
         if self.grounded is not None and self.grounded.shape != (n,):
             raise ValueError("MapTree grounded must be (N,)")
+        if self.elongation is not None and self.elongation.shape != (n,):
+            raise ValueError("MapTree elongation must be (N,)")
         if n and (int((self.parents < 0).sum()) != 1 or self.parents[0] >= 0):
             raise ValueError("a MapTree has one root, first")
         if n and np.any(self.parents >= np.arange(n)):
@@ -188,7 +194,37 @@ def rig_map_tree(rig: Rig, frame: RigFrame) -> MapTree:
         tips=tips_n,
         grounded=rig_grounded(frame),
         sides=rig_sides(frame, tips_n[:, 0]),
+        elongation=subtree_elongation(rig.joint_parents, frame.support),
     )
+
+
+def subtree_elongation(parents: np.ndarray, support: tuple[np.ndarray, ...]) -> np.ndarray:
+    """(K,) the longest over the shortest principal extent of each joint's subtree.
+
+    From the joints' support points (their extreme vertices along 26
+    directions): a ball measures 1.04 this way, a cube about 1; the shortest
+    limb of the shared characters (a Kenney mini's leg) 1.39. 1.0 where a
+    subtree has too few points to tell.
+    """
+    k = parents.shape[0]
+    out = np.ones(k)
+    if len(support) != k:
+        return out
+    members: list[list[np.ndarray]] = [[support[j]] for j in range(k)]
+    for j in range(k - 1, 0, -1):  # parents first: children are gathered before
+        members[int(parents[j])].extend(members[j])
+    for j in range(k):
+        pts = np.concatenate(members[j]) if members[j] else np.zeros((0, 3))
+        if pts.shape[0] < 4:
+            continue
+        c = pts - pts.mean(axis=0)
+        _w, v = np.linalg.eigh(c.T @ c)
+        ext = np.ptp(c @ v, axis=0)
+        if ext.min() > 0:
+            out[j] = float(ext.max() / ext.min())
+        else:
+            out[j] = np.inf
+    return out
 
 
 def rig_sides(frame: RigFrame, tip_x: np.ndarray) -> np.ndarray:
