@@ -555,9 +555,13 @@ def test_balls_on_the_body_are_no_arms(shared_data) -> None:
     from usdrig.rig.build import rig_model
     from usdrig.rig.components import split
 
+    from usdrig.motion.frame import joint_side
+
     model = shared_data / "meshes" / "quaternius-cyberpunk" / "Enemy_Large.glb"
     details = rig_model(split(load_scene(model), "islands"))
     for clip in ("cmu_12_01_walk.bvh", "bandai_kick.bvh", "jesse_dance.bvh"):
         an = animate(details, load_motion(shared_data / "motion" / "clips" / clip))
         src = dict(zip(an.rig.joint_names, an.mapping.source_names, strict=True))
         assert src["Sphere_1"] == "" and src["Sphere_2"] == "", (clip, src)
+        # the body they sit on is still the clip's trunk, not its shoulder
+        assert joint_side(src["Sphere"]) is None, (clip, src)

@@ -379,13 +379,24 @@ def map_skeletons(
     # Ours: a limb attached above the middle of the trunk's top joint (a toy's
     # ears, antennae or horns on its head) has no counterpart among a clip's
     # limbs, which leave the trunk below its head; it follows its parent.
+    # A branch whose limb follows its parent by the rules below still maps its
+    # trunk joints above the limb to the clip's trunk joints the branch gave
+    # them, where no other branch gives them a joint (the cyberpunk walker's
+    # body is its spine when its spheres are no arms).
+    trunk_only: list[int] = []
     top = _trunk_top(rig)
     if top >= 0:
         centre_y = _centroids(rig)[top, 1]
+        on_top = []
         for i in np.flatnonzero(kept).tolist():
             first = int(r_limb[int(r_br[i][-1])])
             if first >= 0 and rig.parents[first] == top and rig.positions[first, 1] > centre_y:
-                kept[i] = False
+                on_top.append(i)
+        # Ears are told from arms by the body's having other limbs: a model whose
+        # only limb sits on its top (an antique camera on its tripod) keeps it.
+        if len(on_top) < int(kept.sum()):
+            kept[on_top] = False
+            trunk_only.extend(on_top)
 
     # Ours: a limb reaches away from the trunk, so its geometry is longer than it
     # is thick; a ball or a cube on the body (the cyberpunk walker's two
@@ -396,6 +407,7 @@ def map_skeletons(
             first = int(r_limb[int(r_br[i][-1])])
             if first >= 0 and rig.elongation[first] < tolerances.MAPPING_LIMB_ELONGATION:
                 kept[i] = False
+                trunk_only.append(i)
 
     # Ours: one rig limb per clip limb. A clip limb (an arm, a leg: the subtree
     # from its first joint off the mirror plane) drives one rig limb; another
@@ -451,6 +463,12 @@ def map_skeletons(
     for i in order:
         for r, m in best[i][2]:
             if source[r] < 0:
+                source[r] = m
+    for i in trunk_only:
+        first = int(r_limb[int(r_br[i][-1])])
+        above = set(r_br[i][: int(np.flatnonzero(r_br[i] == first)[0])].tolist())
+        for r, m in best[i][2]:
+            if r in above and source[r] < 0 and m_limb[m] < 0 and m not in source:
                 source[r] = m
     source = _shared_joints(source, [r_br[i] for i in order], [best[i] for i in order], m_br)
     records = tuple(
