@@ -11,6 +11,9 @@ import numpy as np
 import pytest
 
 from usdrig.errors import InputError
+from usdrig.io import load_motion, load_scene
+from usdrig.motion.animate import animate
+from usdrig.motion.frame import joint_side
 from usdrig.motion.mapping import (
     JointMapping,
     branches,
@@ -19,7 +22,9 @@ from usdrig.motion.mapping import (
     tree_centralities,
 )
 from usdrig.motion.mapping_file import apply_overrides, mapping_to_json, read_mapping_file
-from usdrig.motion.trees import MapTree
+from usdrig.motion.trees import _DIRECTIONS, MapTree, RigFrame, rig_sides, subtree_elongation
+from usdrig.rig.build import rig_model
+from usdrig.rig.components import split
 
 
 def brute_force(cost: np.ndarray) -> float:
@@ -465,11 +470,6 @@ def test_an_eye_is_not_an_arm(shared_data, clip: str) -> None:
     they had taken the clip's arms (cheaper per node) and its arms, with the shield
     and the swords, followed the hips (semantic agreement 0.49 and 0.80). An
     attachment that small is no limb: the arms take the arms."""
-    from usdrig.io import load_motion, load_scene
-    from usdrig.motion.animate import animate
-    from usdrig.motion.frame import joint_side
-    from usdrig.rig.build import rig_model
-    from usdrig.rig.components import split
 
     model = shared_data / "meshes" / "kaykit-adventurers" / "Knight.glb"
     details = rig_model(split(load_scene(model), "islands"))
@@ -484,7 +484,6 @@ def test_an_eye_is_not_an_arm(shared_data, clip: str) -> None:
 def test_a_part_straddling_the_mirror_plane_is_on_it() -> None:
     """A torso whose centroid an antenna puts off the plane is on the plane; a leg
     part that crosses it a little is on its side (rig_sides)."""
-    from usdrig.motion.trees import RigFrame, rig_sides
 
     def box(x0: float, x1: float) -> np.ndarray:
         return np.array([[x0, 0.0, 0.0], [x1, 1.0, 0.0]])
@@ -511,11 +510,6 @@ def test_a_robot_whose_torso_leans_off_the_plane_maps_symmetrically(shared_data)
     follow the trunk while the left arm took the clip's (semantic agreement 0.774,
     0.832 now). Its mirror twins now map alike: a joint named _L is driven iff its
     _R twin is, each by the clip's joint on its side, in all three clips."""
-    from usdrig.io import load_motion, load_scene
-    from usdrig.motion.animate import animate
-    from usdrig.motion.frame import joint_side
-    from usdrig.rig.build import rig_model
-    from usdrig.rig.components import split
 
     model = shared_data / "meshes" / "robot-expressive" / "RobotExpressive.glb"
     details = rig_model(split(load_scene(model), "islands"))
@@ -534,7 +528,6 @@ def test_a_robot_whose_torso_leans_off_the_plane_maps_symmetrically(shared_data)
 def test_elongation_of_a_ball_and_a_rod() -> None:
     """subtree_elongation: a ball's 26 extreme points measure about 1, a rod 4 times
     longer than thick about 4, and a joint counts its whole subtree."""
-    from usdrig.motion.trees import _DIRECTIONS, subtree_elongation
 
     unit = _DIRECTIONS / np.linalg.norm(_DIRECTIONS, axis=1, keepdims=True)
     ball = unit * 0.5
@@ -550,12 +543,6 @@ def test_balls_on_the_body_are_no_arms(shared_data) -> None:
     """The cyberpunk walker has two spheres on its front (its artist keeps them rigid
     with the body); by position they had taken the clip's arms (semantic agreement
     0.751 in all three clips, 0.916 now): a ball is no limb and follows the body."""
-    from usdrig.io import load_motion, load_scene
-    from usdrig.motion.animate import animate
-    from usdrig.rig.build import rig_model
-    from usdrig.rig.components import split
-
-    from usdrig.motion.frame import joint_side
 
     model = shared_data / "meshes" / "quaternius-cyberpunk" / "Enemy_Large.glb"
     details = rig_model(split(load_scene(model), "islands"))
