@@ -104,6 +104,25 @@ def test_pivots_of_a_chain_lie_on_the_faces_between_neighbours() -> None:
         assert abs(rig.joint_positions[k, 0] - face) <= res.graph.epsilon_abs
 
 
+def test_the_root_pivots_where_its_legs_meet_it() -> None:
+    """A body on two legs, a head on top: the root (the body) pivots between the
+    legs' pivots, where an artist puts the hips, not at its centroid."""
+    lo = [[0, 2, 0], [0.1, 0, 0.2], [1.3, 0, 0.2], [0.5, 4, 0.2]]
+    hi = [[2, 4, 1], [0.7, 2, 0.8], [1.9, 2, 0.8], [1.5, 5, 0.8]]
+    rig = rig_model(boxes(lo, hi), NO_COLLAPSE).rig
+    assert int(rig.component_joint[0]) == 0  # the body is the root
+    legs = [int(rig.component_joint[1]), int(rig.component_joint[2])]
+    np.testing.assert_allclose(rig.joint_positions[0], rig.joint_positions[legs].mean(axis=0))
+    assert rig.joint_positions[0] == pytest.approx([1.0, 2.0, 0.5], abs=0.05)
+    # A body that stands on the ground itself keeps its centroid.
+    lo[0][1], hi[0][1] = 0.0, 4.0
+    lo[3][1], hi[3][1] = 4.0, 5.0
+    lo[1][0], hi[1][0] = -0.6, 0.0  # the legs beside it, touching its sides
+    lo[2][0], hi[2][0] = 2.0, 2.6
+    rig = rig_model(boxes(lo, hi), NO_COLLAPSE).rig
+    assert rig.joint_positions[0][1] > 1.0
+
+
 # -- structure on every kind of model -----------------------------------------------------
 
 

@@ -23,7 +23,7 @@ from usdrig.motion.mapping_file import apply_overrides, read_mapping_file
 from usdrig.motion.retarget import RetargetResult, retarget
 from usdrig.motion.trees import RigFrame, motion_map_tree, motion_subtree, rig_frame, rig_map_tree
 from usdrig.rig.build import RigResult, joint_names
-from usdrig.rig.rigged import Rig
+from usdrig.rig.rigged import Rig, hips_pivot
 
 
 @dataclass(frozen=True)
@@ -112,7 +112,8 @@ def reroot(rig: Rig, new_root: int, areas: np.ndarray, centroids: np.ndarray) ->
     order) and renamed (:func:`usdrig.rig.build.joint_names`). A joint's pivot is
     where it meets its parent, so along the path from the old root to the new
     one each joint takes the pivot of the joint that was its child (their
-    meeting point); the new root's pivot is its parts' area-weighted centroid.
+    meeting point); the new root's pivot is where its legs meet it
+    (:func:`usdrig.rig.rigged.hips_pivot`), else its parts' area-weighted centroid.
     """
     k = rig.n_joints
     if new_root == 0:
@@ -146,7 +147,7 @@ def reroot(rig: Rig, new_root: int, areas: np.ndarray, centroids: np.ndarray) ->
     pivots[new_root] = (centroids[sel] * w[:, None]).sum(axis=0) / max(float(w.sum()), 1e-300)
     component_joint = new_index[rig.component_joint]
     names = joint_names(rig.model, component_joint, parents, areas)
-    return Rig(
+    out = Rig(
         model=rig.model,
         joint_names=tuple(names),
         joint_parents=parents,
@@ -155,6 +156,12 @@ def reroot(rig: Rig, new_root: int, areas: np.ndarray, centroids: np.ndarray) ->
         warnings=rig.warnings,
         info={**rig.info, "mapping_root_joint": rig.joint_names[new_root]},
     )
+    hips = hips_pivot(out)
+    if hips is None:
+        return out
+    positions = out.joint_positions.copy()
+    positions[0] = hips
+    return replace(out, joint_positions=positions)
 
 
 def low_resolution_tree(rig: Rig, low_labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -8,7 +8,7 @@ and returns a :class:`~usdrig.rig.Rig`; each stage lives in its own module.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -18,7 +18,7 @@ from usdrig.errors import InputError
 from usdrig.rig.clustering import Clustering, ClusterInput, Criteria, collapse
 from usdrig.rig.components import Model
 from usdrig.rig.contact import ContactGraph, contact_graph
-from usdrig.rig.rigged import Rig
+from usdrig.rig.rigged import Rig, hips_pivot
 from usdrig.rig.sampling import Samples, sample_components
 from usdrig.rig.symmetry import sides
 from usdrig.rig.tree import build_tree
@@ -158,6 +158,11 @@ def rig_model(model: Model, options: RigOptions | None = None) -> RigResult:
             "root_component": tree.root_node,
         },
     )
+    hips = hips_pivot(rig)
+    if hips is not None:
+        pivots = rig.joint_positions.copy()
+        pivots[0] = hips
+        rig = replace(rig, joint_positions=pivots)
     return RigResult(rig, samples, graph, high, low, t)
 
 

@@ -68,3 +68,38 @@ def rest_translations(rig: Rig) -> np.ndarray:
     has_parent = parents >= 0
     out[has_parent] -= pos[parents[has_parent]]
     return out
+
+
+def hips_pivot(rig: Rig) -> np.ndarray | None:
+    """(3,) where the root's legs meet it, or None when it stands on fewer than two.
+
+    A root joint has no parent to meet, so its pivot is a choice. A model
+    standing on its root's children (a character's legs, a table's legs, a
+    vehicle's wheels) carries its body where they meet it: an artist's root,
+    hips or pelvis joint sits there (between the hip joints), and a walk turns
+    the body about it. The legs are the root's child subtrees whose geometry
+    comes within ``MAPPING_GROUND_REACH`` of the height of the model's lowest
+    point; the pivot is the mean of their pivots (where each meets the root).
+    """
+    from usdrig import tolerances
+
+    scene = rig.model.scene
+    up = 2 if scene.up_axis == "Z" else 1
+    vj = rig.vertex_joint
+    used = vj >= 0
+    if not used.any():
+        return None
+    y = scene.points[:, up]
+    k = rig.n_joints
+    low = np.full(k, np.inf)
+    np.minimum.at(low, vj[used], y[used])
+    for j in range(k - 1, 0, -1):  # children after parents: fold subtrees upwards
+        p = int(rig.joint_parents[j])
+        low[p] = min(low[p], low[j])
+    ground = float(y[used].min())
+    reach = ground + tolerances.MAPPING_GROUND_REACH * (float(y[used].max()) - ground)
+    legs = [j for j in range(1, k) if rig.joint_parents[j] == 0 and low[j] <= reach]
+    own = vj == 0
+    if len(legs) < 2 or (own.any() and float(y[own].min()) <= reach):
+        return None  # fewer than two legs, or the root stands on its own geometry
+    return rig.joint_positions[legs].mean(axis=0)
