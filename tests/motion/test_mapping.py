@@ -552,3 +552,18 @@ def test_balls_on_the_body_are_no_arms(shared_data) -> None:
         assert src["Sphere_1"] == "" and src["Sphere_2"] == "", (clip, src)
         # the body they sit on is still the clip's trunk, not its shoulder
         assert joint_side(src["Sphere"]) is None, (clip, src)
+
+
+def test_one_clip_limb_per_rig_limb(shared_data) -> None:
+    """The Kenney mini's left leg has a side part at its knee (body_mesh_6); in a
+    frame of the dance the mapping chose it for the clip's left hand and, the leg
+    leaving the trunk lower than the arm, it took the hand from the arm (semantic
+    agreement 0.798, 1.0 now). A rig limb is one limb: its shoe has the clip's
+    foot, so its knee part follows the leg, and the arm has the clip's arm."""
+    model = shared_data / "meshes" / "kenney-mini" / "character-male-a.glb"
+    details = rig_model(split(load_scene(model), "islands"))
+    an = animate(details, load_motion(shared_data / "motion" / "clips" / "jesse_dance.bvh"))
+    src = dict(zip(an.rig.joint_names, an.mapping.source_names, strict=True))
+    assert src["body_mesh_6"] == "", src
+    assert "Arm" in src["body_mesh_3"] and joint_side(src["body_mesh_3"]) == "L", src
+    assert "Arm" in src["body_mesh_4"] and joint_side(src["body_mesh_4"]) == "R", src

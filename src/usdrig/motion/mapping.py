@@ -422,6 +422,12 @@ def map_skeletons(
     # the paper's sharing stands.
     if grounds_known:
         claimed: set[int] = set()
+        # and the other way round: one clip limb per rig limb. A rig limb (the
+        # subtree of its first joint off the plane) is one limb, so once one of
+        # its branches has a clip limb, another that chose another clip limb
+        # follows its parent (the Kenney mini's leg has a side part at its knee
+        # that, in a frame of the dance, took the clip's hand from the arm).
+        took: dict[int, int] = {}
         for i in sorted(np.flatnonzero(kept).tolist(), key=lambda i: (attach_y(i), rank(i))):
             leaf, m_leaf = int(r_br[i][-1]), int(m_br[best[i][1]][-1])
             limb = int(m_limb[m_leaf])
@@ -432,9 +438,13 @@ def map_skeletons(
                 and bool(motion.grounded[m_leaf])
                 and r_side[leaf] == m_side[m_leaf]
             )
-            if limb in claimed and not walking:
+            own = int(r_limb[leaf])
+            if (limb in claimed and not walking) or (own >= 0 and took.get(own, limb) != limb):
                 kept[i] = False
+                continue
             claimed.add(limb)
+            if own >= 0:
+                took[own] = limb
 
     # Ours: a limb leaves the trunk at its first joint, in the rig as in the
     # clip, so a rig limb's first joint takes one of the clip limb's first two
