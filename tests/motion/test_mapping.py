@@ -508,8 +508,9 @@ def test_a_robot_whose_torso_leans_off_the_plane_maps_symmetrically(shared_data)
     height right of the mirror plane; as a right-side limb it made the right arm (a
     child of it) part of that limb, and the rule for ears then left the arm to
     follow the trunk while the left arm took the clip's (semantic agreement 0.774,
-    0.832 now). Its mirror twins now map alike: a joint named _L is driven iff its
-    _R twin is, each by the clip's joint on its side, in all three clips."""
+    0.832 then, 0.859 with its forearms as arms). Its mirror twins map alike: a joint
+    named _L is driven iff its _R twin is, each by the clip's joint on its side, in
+    all three clips."""
 
     model = shared_data / "meshes" / "robot-expressive" / "RobotExpressive.glb"
     details = rig_model(split(load_scene(model), "islands"))
@@ -522,7 +523,9 @@ def test_a_robot_whose_torso_leans_off_the_plane_maps_symmetrically(shared_data)
             left, right = src[base + "_L"], src[base + "_R"]
             assert bool(left) == bool(right), (clip, base, src)
             assert not left or (joint_side(left), joint_side(right)) == ("L", "R"), (clip, src)
-        assert src["Shoulder_L"] and src["Shoulder_R"], (clip, src)
+        # its forearms (Hand_*), six times the surface of its shoulder balls and
+        # upper arms, are its arms: they had stayed T-posed while the balls swung
+        assert "Arm" in src["Hand_L"] and "Arm" in src["Hand_R"], (clip, src)
 
 
 def test_elongation_of_a_ball_and_a_rod() -> None:

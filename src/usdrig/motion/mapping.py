@@ -427,6 +427,19 @@ def map_skeletons(
         # its branches has a clip limb, another that chose another clip limb
         # follows its parent (the Kenney mini's leg has a side part at its knee
         # that, in a frame of the dance, took the clip's hand from the arm).
+        # Before both, as in a group above: a rig limb with less than
+        # MAPPING_MINOR_LIMB of the surface of the largest rig limb that chose
+        # the same clip limb is an attachment, not that limb (RobotExpressive's
+        # shoulder balls, a sixth of its forearms, leave the trunk lower and had
+        # taken the clip's arms: the forearms then stayed T-posed).
+        subtree = rig.share.astype(np.float64).copy()
+        for j in range(rig.n - 1, 0, -1):
+            subtree[rig.parents[j]] += subtree[j]
+        largest: dict[int, float] = {}
+        for i in np.flatnonzero(kept).tolist():
+            limb, own = int(m_limb[int(m_br[best[i][1]][-1])]), int(r_limb[int(r_br[i][-1])])
+            if limb >= 0 and own >= 0:
+                largest[limb] = max(largest.get(limb, 0.0), float(subtree[own]))
         took: dict[int, int] = {}
         for i in sorted(np.flatnonzero(kept).tolist(), key=lambda i: (attach_y(i), rank(i))):
             leaf, m_leaf = int(r_br[i][-1]), int(m_br[best[i][1]][-1])
@@ -439,8 +452,18 @@ def map_skeletons(
                 and r_side[leaf] == m_side[m_leaf]
             )
             own = int(r_limb[leaf])
-            if (limb in claimed and not walking) or (own >= 0 and took.get(own, limb) != limb):
+            minor = (
+                own >= 0
+                and not walking
+                and subtree[own] < tolerances.MAPPING_MINOR_LIMB * largest.get(limb, 0.0)
+            )
+            if (
+                minor
+                or (limb in claimed and not walking)
+                or (own >= 0 and took.get(own, limb) != limb)
+            ):
                 kept[i] = False
+                trunk_only.append(i)
                 continue
             claimed.add(limb)
             if own >= 0:
