@@ -225,3 +225,20 @@ def test_fuzz_findings_stay_fixed(case, shared_data: Path, worker, companions) -
     finding, res = fuzz.run_case(worker, shared_data, kind, 0, mutator, seed, command, companions)
     assert finding is None, finding.one_line()
     assert res.code in (1, 2), res.stderr
+
+
+def test_a_forest_clip_whose_limbs_leave_the_mirror_plane_maps(
+    tmp_path: Path, shared_data: Path, companions, capfd
+) -> None:
+    """A finding that now succeeds: the demo robot with a two-root clip mutated
+    (repeat_token, seed 371) has a rig branch on the mirror plane that the mapping
+    leaves to follow its parent; the step that keeps a dropped limb's trunk joints
+    looked for its first joint off the plane (there is none) and raised IndexError:
+    internal error, exit 3. Now the main job maps the clip and writes its stage."""
+    data = (shared_data / "motion" / "edge" / "two_roots.bvh").read_bytes()
+    clip = tmp_path / "two_roots.bvh"
+    clip.write_bytes(fuzz.mutate(data, "bvh", "repeat_token", 371))
+    out = tmp_path / "out.usda"
+    code = main([companions["model"], str(clip), str(out), "--quiet"])
+    assert code == 0, capfd.readouterr().err
+    assert out.is_file()

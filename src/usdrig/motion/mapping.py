@@ -499,6 +499,8 @@ def map_skeletons(
                 source[r] = m
     for i in trunk_only:
         first = int(r_limb[int(r_br[i][-1])])
+        if first < 0:
+            continue  # a branch on the mirror plane: no limb, so no trunk above one
         above = set(r_br[i][: int(np.flatnonzero(r_br[i] == first)[0])].tolist())
         for r, m in best[i][2]:
             if r in above and source[r] < 0 and m_limb[m] < 0 and m not in source:
