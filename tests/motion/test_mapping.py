@@ -570,3 +570,18 @@ def test_one_clip_limb_per_rig_limb(shared_data) -> None:
     assert src["body_mesh_6"] == "", src
     assert "Arm" in src["body_mesh_3"] and joint_side(src["body_mesh_3"]) == "L", src
     assert "Arm" in src["body_mesh_4"] and joint_side(src["body_mesh_4"]) == "R", src
+
+
+@pytest.mark.parametrize("clip", ["bandai_kick.bvh", "jesse_dance.bvh"])
+def test_a_model_without_legs_maps_its_limbs_to_arms(shared_data, clip: str) -> None:
+    """The flying cyberpunk robot's body is its lowest part and no limb reaches the
+    ground: it has no legs. Its eight-part arms, a height and a half wide, had cost
+    less on the clip's five-joint legs in the kick and the dance (semantic agreement
+    0.633, 1.0 now): no limb of it takes a clip limb that reaches the ground."""
+    model = shared_data / "meshes" / "quaternius-cyberpunk" / "Enemy_Flying_Gun.glb"
+    details = rig_model(split(load_scene(model), "islands"))
+    an = animate(details, load_motion(shared_data / "motion" / "clips" / clip))
+    driven = [s for s in an.mapping.source_names if s and joint_side(s)]
+    assert driven, an.mapping.source_names
+    legs = ("Leg", "Foot", "Toe", "Hip")
+    assert not [s for s in driven if any(w in s for w in legs)], driven

@@ -258,6 +258,17 @@ def map_skeletons(
     # ranked alternatives, for a person to choose.
     clip_sides = {float(m_side[int(mb[-1])]) for mb in m_br}
     r_limb = _limb_roots(rig)
+    # Ours: legs carry a body to the ground. A model none of whose limbs reaches
+    # the ground (it stands on its trunk or floats: the flying robot, a turret)
+    # has no legs, so when the clip has limbs that do not reach the ground (arms),
+    # its limbs take those (its eight-part arms, a height and a half wide, had
+    # cost less on the clip's five-joint legs in the kick and the dance).
+    legless = (
+        rig.grounded is not None
+        and motion.grounded is not None
+        and not any(bool(rig.grounded[int(b[-1])]) for b in r_br if r_limb[int(b[-1])] >= 0)
+        and any(not motion.grounded[int(b[-1])] and m_side[int(b[-1])] != 0 for b in m_br)
+    )
     for i, rb in enumerate(r_br):
         choice = (np.inf, -1, [])
         costs: list[tuple[float, int]] = []
@@ -291,7 +302,11 @@ def map_skeletons(
             if want is not None:
                 if m_index.get(want) == int(mb[-1]):
                     choice = (q, j, pairs)
-            elif q < choice[0] - 1e-12 and (not strict or m_side[int(mb[-1])] == side):
+            elif (
+                q < choice[0] - 1e-12
+                and (not strict or m_side[int(mb[-1])] == side)
+                and not (legless and bool(motion.grounded[int(mb[-1])]))
+            ):
                 choice = (q, j, pairs)
         best.append(choice)
         ranked.append(sorted(costs))
