@@ -373,12 +373,34 @@ def map_skeletons(
         start = max(start, int(differ[0]) if differ.size else n)
         return float(rig.share[bi[start:]].sum())
 
+    # Ours: a limb reaches away from the trunk, so its geometry is longer than it
+    # is thick; a ball or a cube on the body (the cyberpunk walker's two
+    # spheres on its front, which its artist keeps rigid with the body) is no
+    # limb: it follows its parent, and does not compete for its group (the
+    # Enemy_Large_Gun's back plates then win theirs, as on the other side).
+    # A branch whose limb follows its parent by this rule or those below still
+    # maps its trunk joints above the limb to the clip's trunk joints the
+    # branch gave them, where no other branch gives them a joint (the cyberpunk
+    # walker's body is its spine when its spheres are no arms).
+    trunk_only: list[int] = []
+
+    def no_limb(i: int) -> bool:
+        first = int(r_limb[int(r_br[i][-1])])
+        return (
+            rig.elongation is not None
+            and first >= 0
+            and rig.elongation[first] < tolerances.MAPPING_LIMB_ELONGATION
+        )
+
     m_limb = _limb_roots(motion)
     kept = np.zeros(len(r_br), bool)
     for limb in sorted(set(limb_of)):
         members = sorted(
             (i for i in range(len(r_br)) if limb_of[i] == limb and best[i][1] >= 0), key=rank
         )
+        balls = [i for i in members if no_limb(i)]
+        trunk_only.extend(balls)
+        members = [i for i in members if i not in balls]
         if not members:
             continue
         win = members[0]
@@ -394,11 +416,6 @@ def map_skeletons(
     # Ours: a limb attached above the middle of the trunk's top joint (a toy's
     # ears, antennae or horns on its head) has no counterpart among a clip's
     # limbs, which leave the trunk below its head; it follows its parent.
-    # A branch whose limb follows its parent by the rules below still maps its
-    # trunk joints above the limb to the clip's trunk joints the branch gave
-    # them, where no other branch gives them a joint (the cyberpunk walker's
-    # body is its spine when its spheres are no arms).
-    trunk_only: list[int] = []
     top = _trunk_top(rig)
     if top >= 0:
         centre_y = _centroids(rig)[top, 1]
@@ -412,17 +429,6 @@ def map_skeletons(
         if len(on_top) < int(kept.sum()):
             kept[on_top] = False
             trunk_only.extend(on_top)
-
-    # Ours: a limb reaches away from the trunk, so its geometry is longer than it
-    # is thick; a ball or a cube on the body (the cyberpunk walker's two
-    # spheres on its front, which its artist keeps rigid with the body) is no
-    # limb: it follows its parent.
-    if rig.elongation is not None:
-        for i in np.flatnonzero(kept).tolist():
-            first = int(r_limb[int(r_br[i][-1])])
-            if first >= 0 and rig.elongation[first] < tolerances.MAPPING_LIMB_ELONGATION:
-                kept[i] = False
-                trunk_only.append(i)
 
     # Ours: one rig limb per clip limb. A clip limb (an arm, a leg: the subtree
     # from its first joint off the mirror plane) drives one rig limb; another
