@@ -585,3 +585,50 @@ def test_a_model_without_legs_maps_its_limbs_to_arms(shared_data, clip: str) -> 
     assert driven, an.mapping.source_names
     legs = ("Leg", "Foot", "Toe", "Hip")
     assert not [s for s in driven if any(w in s for w in legs)], driven
+
+
+CHARACTERS = (
+    "brainstem/BrainStem.glb",
+    "quaternius-mech/George.glb",
+    "quaternius-mech/Leela.glb",
+    "quaternius-platformer/Character.glb",
+    "quaternius-platformer/Bee.glb",
+    "robot-expressive/RobotExpressive.glb",
+    "kenney-mini/character-male-a.glb",
+    "kenney-mini/character-male-b.glb",
+    "kenney-mini/character-female-b.glb",
+    "kenney-platformer/character.glb",
+    "quaternius-cyberpunk/Enemy_Large_Gun.glb",
+    "quaternius-cyberpunk/Enemy_Large.glb",
+    "quaternius-cyberpunk/Enemy_Flying_Gun.glb",
+    "quaternius-modular-women/Soldier.glb",
+    "quaternius-modular-women/Medieval.glb",
+    "kaykit-adventurers/Knight.glb",
+    "kaykit-adventurers/Barbarian.glb",
+)
+
+
+def _limb_class(name: str) -> str:
+    low = name.lower()
+    if any(w in low for w in ("arm", "hand", "shoulder", "thumb", "finger")):
+        return "arm"
+    if any(w in low for w in ("leg", "foot", "toe", "hip")) and low != "hips":
+        return "leg"
+    return ""
+
+
+@pytest.mark.parametrize("model", CHARACTERS, ids=[m.split("/")[1] for m in CHARACTERS])
+def test_no_arm_joint_hangs_below_a_leg_joint(shared_data, model: str) -> None:
+    """Limbs are chains from the trunk: on every shared character walking, no rig
+    joint the clip's arm drives has an ancestor the clip's leg drives (BrainStem's
+    left hand had hung below a hip cluster)."""
+    details = rig_model(split(load_scene(shared_data / "meshes" / model), "islands"))
+    an = animate(details, load_motion(shared_data / "motion" / "clips" / "cmu_12_01_walk.bvh"))
+    src, par = an.mapping.source_names, an.rig.joint_parents
+    for t, s in enumerate(src):
+        if _limb_class(s) != "arm":
+            continue
+        p = int(par[t])
+        while p >= 0:
+            assert _limb_class(src[p]) != "leg", (an.rig.joint_names[t], s, src[p])
+            p = int(par[p])
