@@ -174,8 +174,22 @@ def test_the_joint_tree_follows_the_contact_graph(rigged) -> None:
     for k in np.flatnonzero(rig.joint_parents >= 0):
         p = int(rig.joint_parents[k])
         assert (min(p, int(k)), max(p, int(k))) in linked, rig.joint_names[k]
-    # The root holds the component the root was chosen by.
-    assert rig.component_joint[rig.info["root_component"]] == 0
+    # The root holds the component the tree was first rooted at (the highest
+    # betweenness), or the tree was rooted again where its grounded joints meet.
+    assert rig.component_joint[rig.info["root_component"]] == 0 or "rerooted_at" in rig.info
+
+
+def test_a_rig_is_rooted_between_its_feet(tmp_path: Path) -> None:
+    """A body on two legs, a head of many parts on top (the betweenness centre):
+    the rig is rooted at the body, where the legs meet, its pivot between them."""
+    lo = [[0, 2, 0], [0.1, 0, 0.2], [1.3, 0, 0.2], [0.5, 4, 0.2], [0.2, 5, 0.2], [1.2, 5, 0.2]]
+    hi = [[2, 4, 1], [0.7, 2, 0.8], [1.9, 2, 0.8], [1.5, 5, 0.8], [0.8, 6, 0.8], [1.8, 6, 0.8]]
+    lo += [[0.0, 5.2, 0.2], [1.8, 5.2, 0.2]]  # ears on the head's sides
+    hi += [[0.2, 5.8, 0.8], [2.0, 5.8, 0.8]]
+    rig = rig_model(boxes(lo, hi), NO_COLLAPSE).rig
+    assert int(rig.component_joint[0]) == 0, rig.info  # the body is the root
+    legs = [int(rig.component_joint[1]), int(rig.component_joint[2])]
+    np.testing.assert_allclose(rig.joint_positions[0], rig.joint_positions[legs].mean(axis=0))
 
 
 def test_pivots_are_finite_and_near_the_model(rigged) -> None:

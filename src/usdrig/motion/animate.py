@@ -22,8 +22,8 @@ from usdrig.motion.mapping import JointMapping, branches, map_skeletons, tree_ce
 from usdrig.motion.mapping_file import apply_overrides, read_mapping_file
 from usdrig.motion.retarget import RetargetResult, retarget
 from usdrig.motion.trees import RigFrame, motion_map_tree, motion_subtree, rig_frame, rig_map_tree
-from usdrig.rig.build import RigResult, joint_names
-from usdrig.rig.rigged import Rig, hips_pivot
+from usdrig.rig.build import RigResult, joining_subtree, reroot
+from usdrig.rig.rigged import Rig
 
 
 @dataclass(frozen=True)
@@ -72,7 +72,7 @@ def mapping_root(
     """
     area = np.bincount(rig.component_joint, weights=areas, minlength=rig.n_joints)
     if grounded is not None and grounded.any():
-        central = _joining_subtree(rig.joint_parents, np.flatnonzero(grounded))
+        central = joining_subtree(rig.joint_parents, np.flatnonzero(grounded))
     else:
         _deg, bet = tree_centralities(rig.joint_parents)
         central = (
@@ -81,87 +81,6 @@ def mapping_root(
     dist = np.linalg.norm(positions[central] - hips, axis=1)
     order = np.lexsort((central, -area[central], np.round(dist, 9)))
     return int(central[order[0]])
-
-
-def _joining_subtree(parents: np.ndarray, nodes: np.ndarray) -> np.ndarray:
-    """The joints of the smallest subtree of the joint tree that holds every joint of *nodes*."""
-    k = parents.size
-    depth = np.zeros(k, np.int64)
-    for j in range(k):
-        depth[j] = depth[parents[j]] + 1 if parents[j] >= 0 else 0
-    keep = set(int(n) for n in nodes)
-    first = int(nodes[0])
-    for n in nodes[1:].tolist():
-        a, b = first, int(n)
-        while a != b:  # walk both up to their common ancestor, keeping the path
-            if depth[a] >= depth[b]:
-                a = int(parents[a])
-                keep.add(a)
-            else:
-                b = int(parents[b])
-                keep.add(b)
-    # In a tree, the paths from one node of the set to all the others make up
-    # the smallest subtree that holds the set.
-    return np.array(sorted(keep), np.int64)
-
-
-def reroot(rig: Rig, new_root: int, areas: np.ndarray, centroids: np.ndarray) -> Rig:
-    """The same rig with its tree rooted at joint *new_root*.
-
-    Joints are renumbered parents first (breadth first, children in old index
-    order) and renamed (:func:`usdrig.rig.build.joint_names`). A joint's pivot is
-    where it meets its parent, so along the path from the old root to the new
-    one each joint takes the pivot of the joint that was its child (their
-    meeting point); the new root's pivot is where its legs meet it
-    (:func:`usdrig.rig.rigged.hips_pivot`), else its parts' area-weighted centroid.
-    """
-    k = rig.n_joints
-    if new_root == 0:
-        return rig
-    nbrs: list[list[int]] = [[] for _ in range(k)]
-    for j, p in enumerate(rig.joint_parents.tolist()):
-        if p >= 0:
-            nbrs[j].append(p)
-            nbrs[p].append(j)
-    order, parent_old = [new_root], {new_root: -1}
-    for j in order:
-        for n in sorted(nbrs[j]):
-            if n not in parent_old:
-                parent_old[n] = j
-                order.append(n)
-    new_index = np.empty(k, np.int64)
-    new_index[order] = np.arange(k)
-    parents = np.array(
-        [new_index[parent_old[j]] if parent_old[j] >= 0 else -1 for j in order], np.int64
-    )
-    pivots = rig.joint_positions.copy()
-    # Walk up from the new root to the old one: each joint on the path takes
-    # its old child's pivot (the meeting point of the two).
-    path = [new_root]
-    while rig.joint_parents[path[-1]] >= 0:
-        path.append(int(rig.joint_parents[path[-1]]))
-    for child, above in zip(path[:-1], path[1:], strict=True):
-        pivots[above] = rig.joint_positions[child]
-    sel = rig.component_joint == new_root
-    w = areas[sel]
-    pivots[new_root] = (centroids[sel] * w[:, None]).sum(axis=0) / max(float(w.sum()), 1e-300)
-    component_joint = new_index[rig.component_joint]
-    names = joint_names(rig.model, component_joint, parents, areas)
-    out = Rig(
-        model=rig.model,
-        joint_names=tuple(names),
-        joint_parents=parents,
-        joint_positions=pivots[order],
-        component_joint=component_joint,
-        warnings=rig.warnings,
-        info={**rig.info, "mapping_root_joint": rig.joint_names[new_root]},
-    )
-    hips = hips_pivot(out)
-    if hips is None:
-        return out
-    positions = out.joint_positions.copy()
-    positions[0] = hips
-    return replace(out, joint_positions=positions)
 
 
 def low_resolution_tree(rig: Rig, low_labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

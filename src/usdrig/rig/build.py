@@ -18,7 +18,7 @@ from usdrig.errors import InputError
 from usdrig.rig.clustering import Clustering, ClusterInput, Criteria, collapse
 from usdrig.rig.components import Model
 from usdrig.rig.contact import ContactGraph, contact_graph
-from usdrig.rig.rigged import Rig, hips_pivot
+from usdrig.rig.rigged import Rig, grounded_joints, hips_pivot
 from usdrig.rig.sampling import Samples, sample_components
 from usdrig.rig.symmetry import sides
 from usdrig.rig.tree import build_tree
@@ -158,12 +158,57 @@ def rig_model(model: Model, options: RigOptions | None = None) -> RigResult:
             "root_component": tree.root_node,
         },
     )
-    hips = hips_pivot(rig)
-    if hips is not None:
-        pivots = rig.joint_positions.copy()
-        pivots[0] = hips
-        rig = replace(rig, joint_positions=pivots)
+    root = hips_root(rig, samples.area)
+    if root != 0:
+        rig = reroot(rig, root, samples.area, samples.centroid)
+    else:
+        hips = hips_pivot(rig)
+        if hips is not None:
+            pivots = rig.joint_positions.copy()
+            pivots[0] = hips
+            rig = replace(rig, joint_positions=pivots)
     return RigResult(rig, samples, graph, high, low, t)
+
+
+def hips_root(rig: Rig, areas: np.ndarray) -> int:
+    """The joint to root the rig at: where the paths between its grounded joints meet.
+
+    The tree comes rooted at the contact-graph node of highest betweenness (the
+    paper's choice), which on a toy with a big many-part head is the head, and
+    an artist roots a skeleton at its hips. The joints whose parts reach the
+    ground (within ``MAPPING_GROUND_REACH`` of the height: feet, wheels, a base)
+    are joined by the smallest subtree holding them all (a biped's path from
+    foot to foot); its centre (the joint whose farthest grounded joint is the
+    fewest joints away: a biped's hips, a car's body) is the root. Ties:
+    larger area, lower index. With no grounded joint, the root stays.
+    """
+    k = rig.n_joints
+    grounded = np.flatnonzero(grounded_joints(rig))
+    if k < 2 or grounded.size == 0:
+        return 0
+    candidates = joining_subtree(rig.joint_parents, grounded)
+    nbrs: list[list[int]] = [[] for _ in range(k)]
+    for j, p in enumerate(rig.joint_parents.tolist()):
+        if p >= 0:
+            nbrs[j].append(p)
+            nbrs[p].append(j)
+    area = np.bincount(rig.component_joint, weights=areas, minlength=k)
+    best: tuple[int, float, int] | None = None
+    for c in candidates.tolist():
+        hops = {c: 0}
+        frontier = [c]
+        while frontier:  # breadth first over the tree
+            nxt = []
+            for x in frontier:
+                for y in nbrs[x]:
+                    if y not in hops:
+                        hops[y] = hops[x] + 1
+                        nxt.append(y)
+            frontier = nxt
+        key = (max(hops[int(g)] for g in grounded), -float(area[c]), c)
+        if best is None or key < best:
+            best = key
+    return int(best[2]) if best is not None else 0
 
 
 def joint_names(
@@ -192,3 +237,84 @@ def _short_name(path: str) -> str:
         head = path.split("/", 1)[0]
         return head.split(":", 1)[1] if ":" in head else head.replace("[", "").replace("]", "")
     return path.rstrip("/").rsplit("/", 1)[-1] or "joint"
+
+
+def joining_subtree(parents: np.ndarray, nodes: np.ndarray) -> np.ndarray:
+    """The joints of the smallest subtree of the joint tree that holds every joint of *nodes*."""
+    k = parents.size
+    depth = np.zeros(k, np.int64)
+    for j in range(k):
+        depth[j] = depth[parents[j]] + 1 if parents[j] >= 0 else 0
+    keep = set(int(n) for n in nodes)
+    first = int(nodes[0])
+    for n in nodes[1:].tolist():
+        a, b = first, int(n)
+        while a != b:  # walk both up to their common ancestor, keeping the path
+            if depth[a] >= depth[b]:
+                a = int(parents[a])
+                keep.add(a)
+            else:
+                b = int(parents[b])
+                keep.add(b)
+    # In a tree, the paths from one node of the set to all the others make up
+    # the smallest subtree that holds the set.
+    return np.array(sorted(keep), np.int64)
+
+
+def reroot(rig: Rig, new_root: int, areas: np.ndarray, centroids: np.ndarray) -> Rig:
+    """The same rig with its tree rooted at joint *new_root*.
+
+    Joints are renumbered parents first (breadth first, children in old index
+    order) and renamed (:func:`usdrig.rig.build.joint_names`). A joint's pivot is
+    where it meets its parent, so along the path from the old root to the new
+    one each joint takes the pivot of the joint that was its child (their
+    meeting point); the new root's pivot is where its legs meet it
+    (:func:`usdrig.rig.rigged.hips_pivot`), else its parts' area-weighted centroid.
+    """
+    k = rig.n_joints
+    if new_root == 0:
+        return rig
+    nbrs: list[list[int]] = [[] for _ in range(k)]
+    for j, p in enumerate(rig.joint_parents.tolist()):
+        if p >= 0:
+            nbrs[j].append(p)
+            nbrs[p].append(j)
+    order, parent_old = [new_root], {new_root: -1}
+    for j in order:
+        for n in sorted(nbrs[j]):
+            if n not in parent_old:
+                parent_old[n] = j
+                order.append(n)
+    new_index = np.empty(k, np.int64)
+    new_index[order] = np.arange(k)
+    parents = np.array(
+        [new_index[parent_old[j]] if parent_old[j] >= 0 else -1 for j in order], np.int64
+    )
+    pivots = rig.joint_positions.copy()
+    # Walk up from the new root to the old one: each joint on the path takes
+    # its old child's pivot (the meeting point of the two).
+    path = [new_root]
+    while rig.joint_parents[path[-1]] >= 0:
+        path.append(int(rig.joint_parents[path[-1]]))
+    for child, above in zip(path[:-1], path[1:], strict=True):
+        pivots[above] = rig.joint_positions[child]
+    sel = rig.component_joint == new_root
+    w = areas[sel]
+    pivots[new_root] = (centroids[sel] * w[:, None]).sum(axis=0) / max(float(w.sum()), 1e-300)
+    component_joint = new_index[rig.component_joint]
+    names = joint_names(rig.model, component_joint, parents, areas)
+    out = Rig(
+        model=rig.model,
+        joint_names=tuple(names),
+        joint_parents=parents,
+        joint_positions=pivots[order],
+        component_joint=component_joint,
+        warnings=rig.warnings,
+        info={**rig.info, "rerooted_at": rig.joint_names[new_root]},
+    )
+    hips = hips_pivot(out)
+    if hips is None:
+        return out
+    positions = out.joint_positions.copy()
+    positions[0] = hips
+    return replace(out, joint_positions=positions)

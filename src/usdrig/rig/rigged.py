@@ -81,6 +81,35 @@ def hips_pivot(rig: Rig) -> np.ndarray | None:
     comes within ``MAPPING_GROUND_REACH`` of the height of the model's lowest
     point; the pivot is the mean of their pivots (where each meets the root).
     """
+    low, reach = _lowest(rig)
+    if low.size == 0:
+        return None
+    own = low.copy()
+    k = rig.n_joints
+    for j in range(k - 1, 0, -1):  # children after parents: fold subtrees upwards
+        p = int(rig.joint_parents[j])
+        low[p] = min(low[p], low[j])
+    legs = [j for j in range(1, k) if rig.joint_parents[j] == 0 and low[j] <= reach]
+    if len(legs) < 2 or own[0] <= reach:
+        return None  # fewer than two legs, or the root stands on its own geometry
+    return rig.joint_positions[legs].mean(axis=0)
+
+
+def grounded_joints(rig: Rig) -> np.ndarray:
+    """(K,) bool: the joints whose own parts reach the model's lowest point.
+
+    Within ``MAPPING_GROUND_REACH`` of the model's height, in the rest pose
+    (feet, wheels, a base).
+    """
+    low, reach = _lowest(rig)
+    if low.size == 0:
+        return np.zeros(rig.n_joints, bool)
+    return low <= reach
+
+
+def _lowest(rig: Rig) -> tuple[np.ndarray, float]:
+    """(K,) each joint's lowest point along the up axis, and the height that counts
+    as the ground (empty when no point is used)."""
     from usdrig import tolerances
 
     scene = rig.model.scene
@@ -88,18 +117,9 @@ def hips_pivot(rig: Rig) -> np.ndarray | None:
     vj = rig.vertex_joint
     used = vj >= 0
     if not used.any():
-        return None
+        return np.zeros(0), 0.0
     y = scene.points[:, up]
-    k = rig.n_joints
-    low = np.full(k, np.inf)
+    low = np.full(rig.n_joints, np.inf)
     np.minimum.at(low, vj[used], y[used])
-    for j in range(k - 1, 0, -1):  # children after parents: fold subtrees upwards
-        p = int(rig.joint_parents[j])
-        low[p] = min(low[p], low[j])
     ground = float(y[used].min())
-    reach = ground + tolerances.MAPPING_GROUND_REACH * (float(y[used].max()) - ground)
-    legs = [j for j in range(1, k) if rig.joint_parents[j] == 0 and low[j] <= reach]
-    own = vj == 0
-    if len(legs) < 2 or (own.any() and float(y[own].min()) <= reach):
-        return None  # fewer than two legs, or the root stands on its own geometry
-    return rig.joint_positions[legs].mean(axis=0)
+    return low, ground + tolerances.MAPPING_GROUND_REACH * (float(y[used].max()) - ground)
