@@ -49,14 +49,32 @@ except ImportError as err:
     sys.exit({NO_BPY})
 
 job = json.loads(open(sys.argv[1], encoding="utf-8").read())
+
+
+# name -> (n, 3) world positions of the evaluated (deformed) meshes, this frame
+def world_points(objects):
+    import numpy as np
+
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    out = {{}}
+    for o in objects:
+        evaluated = o.evaluated_get(depsgraph)
+        mesh = evaluated.to_mesh()
+        co = np.empty(3 * len(mesh.vertices), np.float32)
+        mesh.vertices.foreach_get("co", co)
+        world = np.array(evaluated.matrix_world, dtype=np.float64)
+        out[o.name] = co.reshape(-1, 3) @ world[:3, :3].T + world[:3, 3]
+        evaluated.to_mesh_clear()
+    return out
 """
 
 
 def run_in_blender(body: str, job: dict, work: Path, name: str = "blender") -> None:
     """Run *body* with bpy in a subprocess: bpy bundles its own USD, never loaded here.
 
-    *body* sees ``bpy``, ``json``, ``sys`` and ``job`` (the JSON of *job*); it
-    writes its results to files the job names. Without bpy the test is skipped,
+    *body* sees ``bpy``, ``json``, ``sys``, ``job`` (the JSON of *job*) and
+    ``world_points(objects)`` (the evaluated meshes' world positions at the
+    current frame); it writes its results to files the job names. Without bpy the test is skipped,
     except with ``CI=true``, where it fails (the test extra installs bpy).
     """
     script = work / f"{name}.py"

@@ -96,15 +96,8 @@ report["meshes"] = {
 arrays = {}
 for frame in job["frames"]:
     scene.frame_set(frame)
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    for o in meshes:
-        evaluated = o.evaluated_get(depsgraph)
-        mesh = evaluated.to_mesh()
-        co = np.empty(3 * len(mesh.vertices), np.float32)
-        mesh.vertices.foreach_get("co", co)
-        world = np.array(evaluated.matrix_world, dtype=np.float64)
-        arrays[f"{frame}/{o.name}"] = co.reshape(-1, 3) @ world[:3, :3].T + world[:3, 3]
-        evaluated.to_mesh_clear()
+    for name, points in world_points(meshes).items():
+        arrays[f"{frame}/{name}"] = points
 np.savez(job["points"], **arrays)
 with open(job["report"], "w", encoding="utf-8") as f:
     json.dump(report, f)

@@ -59,15 +59,8 @@ for key, seconds in job["times"].items():
     frame = seconds * job["fps"]
     whole = math.floor(frame + 1e-9)
     scene.frame_set(whole, subframe=max(frame - whole, 0.0))
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    for o in meshes:
-        evaluated = o.evaluated_get(depsgraph)
-        mesh = evaluated.to_mesh()
-        co = np.empty(3 * len(mesh.vertices), np.float32)
-        mesh.vertices.foreach_get("co", co)
-        world = np.array(evaluated.matrix_world, dtype=np.float64)
-        arrays[f"{key}/{o.name}"] = co.reshape(-1, 3) @ world[:3, :3].T + world[:3, 3]
-        evaluated.to_mesh_clear()
+    for name, points in world_points(meshes).items():
+        arrays[f"{key}/{name}"] = points
 np.savez(job["points"], **arrays)
 with open(job["report"], "w", encoding="utf-8") as f:
     json.dump(report, f)
