@@ -11,6 +11,8 @@ import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import shortest_path
 
 from usdrig import tolerances
 from usdrig.core.names import unique_identifiers
@@ -162,12 +164,19 @@ def rig_model(model: Model, options: RigOptions | None = None) -> RigResult:
     if root != 0:
         rig = reroot(rig, root, samples.area, samples.centroid)
     else:
-        hips = hips_pivot(rig)
-        if hips is not None:
-            pivots = rig.joint_positions.copy()
-            pivots[0] = hips
-            rig = replace(rig, joint_positions=pivots)
+        rig = with_hips_pivot(rig)
     return RigResult(rig, samples, graph, high, low, t)
+
+
+def with_hips_pivot(rig: Rig) -> Rig:
+    """*rig* with its root's pivot where its legs meet it, if it stands on two or more
+    (:func:`usdrig.rig.rigged.hips_pivot`)."""
+    hips = hips_pivot(rig)
+    if hips is None:
+        return rig
+    pivots = rig.joint_positions.copy()
+    pivots[0] = hips
+    return replace(rig, joint_positions=pivots)
 
 
 def hips_root(rig: Rig, areas: np.ndarray) -> int:
@@ -187,28 +196,15 @@ def hips_root(rig: Rig, areas: np.ndarray) -> int:
     if k < 2 or grounded.size == 0:
         return 0
     candidates = joining_subtree(rig.joint_parents, grounded)
-    nbrs: list[list[int]] = [[] for _ in range(k)]
-    for j, p in enumerate(rig.joint_parents.tolist()):
-        if p >= 0:
-            nbrs[j].append(p)
-            nbrs[p].append(j)
+    child = np.flatnonzero(rig.joint_parents >= 0)
+    tree = coo_matrix(
+        (np.ones(child.size), (child, rig.joint_parents[child])), shape=(k, k)
+    ).tocsr()
+    hops = shortest_path(tree, directed=False, unweighted=True, indices=candidates)
+    farthest = hops[:, grounded].max(axis=1)
     area = np.bincount(rig.component_joint, weights=areas, minlength=k)
-    best: tuple[int, float, int] | None = None
-    for c in candidates.tolist():
-        hops = {c: 0}
-        frontier = [c]
-        while frontier:  # breadth first over the tree
-            nxt = []
-            for x in frontier:
-                for y in nbrs[x]:
-                    if y not in hops:
-                        hops[y] = hops[x] + 1
-                        nxt.append(y)
-            frontier = nxt
-        key = (max(hops[int(g)] for g in grounded), -float(area[c]), c)
-        if best is None or key < best:
-            best = key
-    return int(best[2]) if best is not None else 0
+    order = np.lexsort((candidates, -area[candidates], farthest))
+    return int(candidates[order[0]])
 
 
 def joint_names(
@@ -312,9 +308,4 @@ def reroot(rig: Rig, new_root: int, areas: np.ndarray, centroids: np.ndarray) ->
         warnings=rig.warnings,
         info={**rig.info, "rerooted_at": rig.joint_names[new_root]},
     )
-    hips = hips_pivot(out)
-    if hips is None:
-        return out
-    positions = out.joint_positions.copy()
-    positions[0] = hips
-    return replace(out, joint_positions=positions)
+    return with_hips_pivot(out)
