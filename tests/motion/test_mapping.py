@@ -526,6 +526,13 @@ def test_a_robot_whose_torso_leans_off_the_plane_maps_symmetrically(shared_data)
         # its forearms (Hand_*), six times the surface of its shoulder balls and
         # upper arms, are its arms: they had stayed T-posed while the balls swung
         assert "Arm" in src["Hand_L"] and "Arm" in src["Hand_R"], (clip, src)
+        # and the balls with the upper arms below them are pieces of those arms:
+        # they turn with the clip arm's first joint on their side, as a whole
+        # (they had stood still, semantic agreement 0.859, 1.0 now)
+        for side in "LR":
+            ball = src["Shoulder_" + side]
+            assert "Arm" in ball and joint_side(ball) == side, (clip, src)
+            assert src["Arm_" + side] == "", (clip, src)
 
 
 def test_elongation_of_a_ball_and_a_rod() -> None:

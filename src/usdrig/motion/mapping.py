@@ -441,6 +441,7 @@ def map_skeletons(
     # eight legs walk with a biped's two); a cape or a tail reaching the ground
     # on the mirror plane is no leg. Without ground facts (trees made by hand)
     # the paper's sharing stands.
+    minor_pieces: list[int] = []  # branches that move with a larger limb's clip limb
     if grounds_known:
         claimed: set[int] = set()
         # and the other way round: one clip limb per rig limb. A rig limb (the
@@ -450,18 +451,26 @@ def map_skeletons(
         # that, in a frame of the dance, took the clip's hand from the arm).
         # Before both, as in a group above: a rig limb with less than
         # MAPPING_MINOR_LIMB of the surface of the largest rig limb that chose
-        # the same clip limb is an attachment, not that limb (RobotExpressive's
-        # shoulder balls, a sixth of its forearms, leave the trunk lower and had
-        # taken the clip's arms: the forearms then stayed T-posed).
+        # the same clip limb is not that limb. When it leaves the trunk no
+        # higher than the larger one, it is a piece of it: it neither claims the
+        # clip limb nor gives way, but moves with it when the larger one has it
+        # (RobotExpressive's shoulder balls and upper arms, a sixth of its
+        # forearms, leave the trunk lower and had taken the clip's arms, the
+        # forearms then T-posed; then the forearms had them and the upper arms
+        # stood still). Higher up it is on the head, above where a clip's limbs
+        # leave the trunk (the KayKit Knight's eyes, on the arms' side), and
+        # follows its parent, as does a piece whose larger limb has none.
         subtree = rig.share.astype(np.float64).copy()
         for j in range(rig.n - 1, 0, -1):
             subtree[rig.parents[j]] += subtree[j]
         largest: dict[int, float] = {}
+        largest_at: dict[int, float] = {}  # where the largest leaves the trunk
         for i in np.flatnonzero(kept).tolist():
             limb, own = int(m_limb[int(m_br[best[i][1]][-1])]), int(r_limb[int(r_br[i][-1])])
-            if limb >= 0 and own >= 0:
-                largest[limb] = max(largest.get(limb, 0.0), float(subtree[own]))
+            if limb >= 0 and own >= 0 and float(subtree[own]) > largest.get(limb, 0.0):
+                largest[limb], largest_at[limb] = float(subtree[own]), attach_y(i)
         took: dict[int, int] = {}
+        pieces: list[tuple[int, int]] = []  # (branch, clip limb) of the minor limbs
         for i in sorted(np.flatnonzero(kept).tolist(), key=lambda i: (attach_y(i), rank(i))):
             leaf, m_leaf = int(r_br[i][-1]), int(m_br[best[i][1]][-1])
             limb = int(m_limb[m_leaf])
@@ -478,17 +487,26 @@ def map_skeletons(
                 and not walking
                 and subtree[own] < tolerances.MAPPING_MINOR_LIMB * largest.get(limb, 0.0)
             )
-            if (
-                minor
-                or (limb in claimed and not walking)
-                or (own >= 0 and took.get(own, limb) != limb)
-            ):
+            if minor and attach_y(i) <= largest_at[limb]:
+                pieces.append((i, limb))
+                continue
+            if minor:
+                kept[i] = False
+                trunk_only.append(i)
+                continue
+            if (limb in claimed and not walking) or (own >= 0 and took.get(own, limb) != limb):
                 kept[i] = False
                 trunk_only.append(i)
                 continue
             claimed.add(limb)
             if own >= 0:
                 took[own] = limb
+        for i, limb in pieces:
+            if limb not in claimed:
+                kept[i] = False
+                trunk_only.append(i)
+            else:
+                minor_pieces.append(i)
 
     # Ours: a limb leaves the trunk at its first joint, in the rig as in the
     # clip, so a rig limb's first joint takes one of the clip limb's first two
@@ -506,6 +524,17 @@ def map_skeletons(
                     r_along[i][:, None] - m_along[best[i][1]][None, :]
                 )
                 best[i] = _anchor_limb(best[i], r_br[i], mb, r_limb, m_limb, trellis)
+        # A piece of a limb turns with the clip limb's first joint, as a whole:
+        # the larger limb takes the joints below (RobotExpressive's upper arm,
+        # below its shoulder ball, had pointed along the clip's fingers); the
+        # trunk above it stays the clip's trunk.
+        for i in minor_pieces:
+            rb = r_br[i].tolist()
+            first = int(r_limb[rb[-1]])
+            above = set(rb[: rb.index(first)])
+            cost, mb_i, pairs = best[i]
+            keep = [(r, m) for r, m in pairs if r == first or (r in above and m_limb[m] < 0)]
+            best[i] = (cost, mb_i, keep)
 
     # A person's choice stands: forced branches are kept, and assigned first.
     is_forced = [rig.names[int(rb[-1])] in forced and best[i][1] >= 0 for i, rb in enumerate(r_br)]
