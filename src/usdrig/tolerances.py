@@ -125,7 +125,21 @@ MAPPING_MINOR_LIMB: float = 0.25
 # measures 1.04 (from the support points), the shortest limb of the shared
 # characters (a Kenney mini's leg) 1.39 (usdrig.motion.trees.subtree_elongation).
 MAPPING_LIMB_ELONGATION: float = 1.2
+# Ours (usdrig.rig.narrowing): a cluster on one side of the mirror plane that
+# reaches within NARROWING_PLANE_REACH of the height of it is a piece of the
+# trunk; measured out from the plane in bins of NARROWING_BIN of the height,
+# where its cross-section stays at most NARROWING_RATIO of the thickest one
+# nearer the plane, a limb leaves it (BrainStem's chest, 0.2 of its height
+# thick, and arm, 0.07 to 0.10 past the shoulder).
+NARROWING_PLANE_REACH: float = 0.02
+NARROWING_BIN: float = 0.02
+NARROWING_RATIO: float = 0.6
 MAPPING_POSES: int = 5
+# Ours: a clip leg's first joint whose bone leaves the rig leg more than this
+# many degrees beyond the second joint's bone does not take the rig leg's first
+# joint (CMU's hip joint leaves the hips 42 degrees off its thigh; the Bandai
+# skeleton's thigh and shin at rest differ by under 10).
+MAPPING_HEAD_ANGLE: float = 20.0
 # A part whose neighbours (two or more) all touch one host part too, with at
 # most this fraction of the host's area, collapses into the host (tufts of hair
 # on a head; usdrig.rig.clustering.Criteria.satellite).

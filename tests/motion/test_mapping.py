@@ -16,6 +16,7 @@ from usdrig.motion.animate import animate
 from usdrig.motion.frame import joint_side
 from usdrig.motion.mapping import (
     JointMapping,
+    _anchor_limb,
     branches,
     map_skeletons,
     match_branch,
@@ -577,6 +578,59 @@ def test_one_clip_limb_per_rig_limb(shared_data) -> None:
     assert src["body_mesh_6"] == "", src
     assert "Arm" in src["body_mesh_3"] and joint_side(src["body_mesh_3"]) == "L", src
     assert "Arm" in src["body_mesh_4"] and joint_side(src["body_mesh_4"]) == "R", src
+
+
+def test_a_leg_is_not_anchored_on_the_clip_pelvis_bone() -> None:
+    """_anchor_limb with the bones' directions: a rig leg (hips 0, thigh 1, shin 2)
+    whose thigh the matching put on the clip's hip joint (a pelvis bone leaving the
+    hips 42 degrees off the leg, as CMU's LHipJoint) moves to the clip's thigh; when
+    the two clip bones lie alike (a thigh and a shin), the matching's choice stays."""
+    rb = np.array([0, 1, 2])
+    mb = np.array([0, 1, 2, 3])  # clip: hips, hip joint, thigh, shin
+    r_limb = np.array([-1, 1, 1])
+    m_limb = np.array([-1, 1, 1, 1])
+    rig_pos = np.array([[0.0, 0.5, 0], [0.02, 0.48, 0], [0.03, 0.25, 0]])
+    trellis = np.ones((3, 4))
+    choice = (1.0, 0, [(0, 0), (1, 1), (2, 2)])
+    hip_out = np.array([[0.0, 0.5, 0], [0.0, 0.5, 0], [0.09, 0.4, 0], [0.1, 0.25, 0]])
+    moved = _anchor_limb(choice, rb, mb, r_limb, m_limb, trellis, (rig_pos, hip_out))
+    assert dict(moved[2])[1] == 2
+    assert _anchor_limb(choice, rb, mb, r_limb, m_limb, trellis) == choice  # no directions
+    alike = np.array([[0.0, 0.5, 0], [0.0, 0.5, 0], [0.01, 0.4, 0], [0.02, 0.25, 0]])
+    assert _anchor_limb(choice, rb, mb, r_limb, m_limb, trellis, (rig_pos, alike)) == choice
+
+
+@pytest.mark.parametrize("clip", ["cmu_12_01_walk.bvh", "bandai_kick.bvh", "jesse_dance.bvh"])
+def test_brainstem_swings_its_arms(shared_data, clip: str) -> None:
+    """BrainStem's 391 interpenetrating parts had put each upper arm on one joint
+    with half of its chest: the arms stayed T-posed in every clip (semantic
+    agreement 0.68 to 0.69; 0.86 to 0.93 now). The rig splits each arm off where
+    the chest narrows into it (usdrig.rig.narrowing), the chest halves stay the
+    trunk, and every part beyond the shoulders (a third of the height out) moves
+    with a clip arm joint on its side; no half of the chest takes a limb joint."""
+    model = shared_data / "meshes" / "brainstem" / "BrainStem.glb"
+    details = rig_model(split(load_scene(model), "islands"))
+    an = animate(details, load_motion(shared_data / "motion" / "clips" / clip))
+    rig, src = an.rig, an.mapping.source_names
+    lo, hi = rig.model.scene.bbox
+    height = float(hi[1] - lo[1])
+    x = details.samples.centroid[:, 0]
+    mid = 0.5 * float(lo[0] + hi[0])
+    checked = set()
+    for c in np.flatnonzero(np.abs(x - mid) > height / 3).tolist():
+        j = int(rig.component_joint[c])
+        while j >= 0 and not src[j]:
+            j = int(rig.joint_parents[j])
+        driver = src[j] if j >= 0 else ""
+        side = "L" if x[c] > mid else "R"
+        arm = not any(w in driver for w in ("Leg", "Foot", "Toe", "Hip"))
+        assert joint_side(driver) == side and arm, (rig.joint_names[rig.component_joint[c]], driver)
+        checked.add(side)
+    assert checked == {"L", "R"}
+    pieces = np.unique(rig.component_joint[np.asarray(rig.info["trunk_components"])])
+    assert pieces.size >= 2
+    for j in pieces.tolist():
+        assert src[j] == "" or joint_side(src[j]) is None, (rig.joint_names[j], src[j])
 
 
 @pytest.mark.parametrize("clip", ["bandai_kick.bvh", "jesse_dance.bvh"])

@@ -155,3 +155,49 @@ def test_tree_pivots_sit_where_clusters_meet() -> None:
     assert tree.root_node == 1  # the middle node lies between the others
     assert tree.order[0] == 1  # its cluster is the root
     np.testing.assert_allclose(tree.pivots[1], [0.5, 0, 0])  # not the centroid of {0}
+
+
+def test_apart_groups_never_share_a_cluster() -> None:
+    """collapse(apart=...): a trunk and the limb leaving it stay apart even where
+    every criterion would merge them; nodes in no group merge as before."""
+    centres = [[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0]]
+    edges = [[0, 1], [1, 2], [2, 3]]
+    inp = make_input(centres, edges)
+    crit = Criteria(branch="", cycle=False, min_length=1.0)  # every edge collapses
+    assert collapse(inp, crit).n_clusters == 1
+    # 0 and 1 on one side of group 0, 3 on the other; 2 in no group
+    res = collapse(inp, crit, apart=np.array([0, 0, -1, 1]))
+    assert res.n_clusters == 2
+    assert res.labels[0] == res.labels[1] != res.labels[3]
+    # the free node joined one side, and the two sides never met through it
+    assert res.labels[2] in (res.labels[1], res.labels[3])
+
+
+def test_the_trunk_joins_the_tree_first() -> None:
+    """build_tree(central=...): a central part (a neck ring) that touches the two
+    halves of a chest more than the spine below it hangs from the spine, so the
+    trunk is one subtree and no half of the chest carries the other."""
+    # clusters: 0 spine (central), 1 left chest, 2 right chest, 3 neck ring (central)
+    labels = np.arange(4)
+    edges = np.array([[0, 1], [0, 2], [0, 3], [1, 3], [2, 3]])
+    meet = np.array([[0.5, 1, 0], [-0.5, 1, 0], [0, 1.5, 0], [0.3, 2, 0], [-0.3, 2, 0]])
+    weight = np.array([50.0, 50.0, 5.0, 40.0, 40.0])
+    centres = np.array([[0.0, 0, 0], [1, 1.5, 0], [-1, 1.5, 0], [0, 2, 0]])
+    plain = build_tree(labels, 4, edges, meet, weight, centres, np.ones(4))
+    trunk = build_tree(
+        labels, 4, edges, meet, weight, centres, np.ones(4), np.array([True, False, False, True])
+    )
+
+    def tree_edges(tree) -> set[frozenset[int]]:
+        return {
+            frozenset((int(tree.order[k]), int(tree.order[p])))
+            for k, p in enumerate(tree.parents.tolist())
+            if p >= 0
+        }
+
+    # by contact alone the spine-ring edge (the weakest) is left out: the ring
+    # hangs between the chest halves; with the trunk first it is in
+    assert frozenset((0, 3)) not in tree_edges(plain)
+    assert frozenset((0, 3)) in tree_edges(trunk)
+    # and each half of the chest hangs from the trunk, not from the other half
+    assert frozenset((1, 2)) not in tree_edges(trunk)

@@ -404,7 +404,7 @@ def map_skeletons(
         if not members:
             continue
         win = members[0]
-        if limb >= folded and m_limb[int(m_br[best[win][1]][-1])] >= 0:
+        if m_limb[int(m_br[best[win][1]][-1])] >= 0:
             for i in members[1:]:
                 other_limb = r_limb[int(r_br[i][-1])] != r_limb[int(r_br[win][-1])]
                 if other_limb and own_share(win, i) < tolerances.MAPPING_MINOR_LIMB * own_share(
@@ -471,20 +471,31 @@ def map_skeletons(
                 largest[limb], largest_at[limb] = float(subtree[own]), attach_y(i)
         took: dict[int, int] = {}
         pieces: list[tuple[int, int]] = []  # (branch, clip limb) of the minor limbs
-        for i in sorted(np.flatnonzero(kept).tolist(), key=lambda i: (attach_y(i), rank(i))):
+
+        def walking(i: int) -> bool:
             leaf, m_leaf = int(r_br[i][-1]), int(m_br[best[i][1]][-1])
-            limb = int(m_limb[m_leaf])
-            if limb < 0:
-                continue
-            walking = (
+            return (
                 bool(rig.grounded[leaf])
                 and bool(motion.grounded[m_leaf])
                 and r_side[leaf] == m_side[m_leaf]
             )
+
+        # Walking legs choose first: a rig limb that carries the body to the
+        # ground on its side is that leg, whatever its side parts chose
+        # (BrainStem's thigh shells, branches of its leg, had taken the clip's
+        # hand for the whole leg).
+        for i in sorted(
+            np.flatnonzero(kept).tolist(), key=lambda i: (not walking(i), attach_y(i), rank(i))
+        ):
+            leaf, m_leaf = int(r_br[i][-1]), int(m_br[best[i][1]][-1])
+            limb = int(m_limb[m_leaf])
+            if limb < 0:
+                continue
+            walks = walking(i)
             own = int(r_limb[leaf])
             minor = (
                 own >= 0
-                and not walking
+                and not walks
                 and subtree[own] < tolerances.MAPPING_MINOR_LIMB * largest.get(limb, 0.0)
             )
             if minor and attach_y(i) <= largest_at[limb]:
@@ -494,7 +505,7 @@ def map_skeletons(
                 kept[i] = False
                 trunk_only.append(i)
                 continue
-            if (limb in claimed and not walking) or (own >= 0 and took.get(own, limb) != limb):
+            if (limb in claimed and not walks) or (own >= 0 and took.get(own, limb) != limb):
                 kept[i] = False
                 trunk_only.append(i)
                 continue
@@ -523,7 +534,16 @@ def map_skeletons(
                 trellis = base[np.ix_(r_br[i], mb)] + a2 * np.abs(
                     r_along[i][:, None] - m_along[best[i][1]][None, :]
                 )
-                best[i] = _anchor_limb(best[i], r_br[i], mb, r_limb, m_limb, trellis)
+                leg = bool(rig.grounded[int(r_br[i][-1])]) and bool(motion.grounded[int(mb[-1])])
+                best[i] = _anchor_limb(
+                    best[i],
+                    r_br[i],
+                    mb,
+                    r_limb,
+                    m_limb,
+                    trellis,
+                    (rig.positions, motion.positions) if leg else None,
+                )
         # A piece of a limb turns with the clip limb's first joint, as a whole:
         # the larger limb takes the joints below (RobotExpressive's upper arm,
         # below its shoulder ball, had pointed along the clip's fingers); the
@@ -545,7 +565,9 @@ def map_skeletons(
     source = np.full(rig.n, -1, np.int64)
     for i in order:
         for r, m in best[i][2]:
-            if source[r] < 0:
+            # the trunk (no limb above it) takes no limb joint of the clip: half
+            # a chest an arm leaves stays the chest (a person's choice stands)
+            if source[r] < 0 and (is_forced[i] or r_limb[r] >= 0 or m_limb[m] < 0):
                 source[r] = m
     for i in trunk_only:
         first = int(r_limb[int(r_br[i][-1])])
@@ -579,6 +601,7 @@ def _anchor_limb(
     r_limb: np.ndarray,
     m_limb: np.ndarray,
     trellis: np.ndarray,
+    along_bones: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[float, int, list[tuple[int, int]]]:
     """*choice* with the rig limb's first joint on one of the clip limb's first two joints.
 
@@ -590,6 +613,15 @@ def _anchor_limb(
     a short leg's shin on the clip's foot and its foot on the toes
     (RobotExpressive: its knee at 18 % of its height, the CMU walker's at 34 %),
     and the shin pointed like a foot. Q stays the branch's cost.
+
+    With *along_bones* (rig and clip positions; given for a leg on a leg), the
+    clip limb's first joint is no head when its bone (to the next joint of the
+    clip branch) leaves the rig's leg (from its first joint to the branch's
+    last) at more than ``MAPPING_HEAD_ANGLE`` beyond the second's: a clip's hip
+    joint is a pelvis bone inside its hips, leaving them sideways (CMU's
+    ``LHipJoint``, 42 degrees off its thigh), and a rig's first leg joint that
+    points down the leg is its thigh. BrainStem's thighs, on the hip joints by
+    position, had been turned out along them: the legs splayed.
     """
     q, j, pairs = choice
     if j < 0:
@@ -603,9 +635,20 @@ def _anchor_limb(
     k = on_branch.index(root)
     heads = on_branch[k : k + 2]
     now = dict(pairs).get(first)
+    f = on_rig.index(first)
+    if along_bones is not None and f + 1 < len(on_rig) and k + 2 < len(on_branch):
+        rp, mp = along_bones
+        bone = rp[on_rig[-1]] - rp[first]  # the leg, from its first joint to its last
+
+        def angle(h: int) -> float:
+            d = mp[on_branch[on_branch.index(h) + 1]] - mp[h]
+            c = float(bone @ d) / max(float(np.linalg.norm(bone) * np.linalg.norm(d)), 1e-12)
+            return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+
+        if len(heads) == 2 and angle(heads[0]) > angle(heads[1]) + tolerances.MAPPING_HEAD_ANGLE:
+            heads = heads[1:]
     if now in heads:
         return choice
-    f = on_rig.index(first)
     best: tuple[float, list[tuple[int, int]]] | None = None
     for h in heads:
         t = on_branch.index(h)

@@ -23,6 +23,7 @@ from usdrig.motion.kinematics import rest_world_positions
 from usdrig.rig.attachment import MeetingPairs, meeting_pairs
 from usdrig.rig.rigged import Rig
 from usdrig.rig.sampling import Samples
+from usdrig.rig.symmetry import mirror_plane
 
 __all__ = [
     "MapTree",
@@ -153,6 +154,14 @@ def rig_frame(
             tolerances.ATTACHMENT_REACH * height,
             normals=samples.normals @ m.T,
         )
+    centre = np.array([(lo[0] + hi[0]) / 2, 0.0, (lo[2] + hi[2]) / 2])
+    # Sides are taken from the mirror plane where the model has one across x
+    # (the canonical x is the model's): the bounding box's centre moves with a
+    # raised arm (BrainStem's, 2.5 % of its height), and a hip part on the plane
+    # had been a left one, carrying the whole body as its limb.
+    axis, mid = mirror_plane(centroids, areas, float(np.linalg.norm(hi - lo)) or 1.0)
+    if axis == 0:
+        centre[0] = mid
     return RigFrame(
         to_canonical=m,
         pivots=rig.joint_positions @ m.T,
@@ -160,7 +169,7 @@ def rig_frame(
         area=area,
         height=height,
         ground=float(lo[1]),
-        centre=np.array([(lo[0] + hi[0]) / 2, 0.0, (lo[2] + hi[2]) / 2]),
+        centre=centre,
         support=tuple(support),
         meeting=meeting,
     )
@@ -186,6 +195,12 @@ def rig_map_tree(rig: Rig, frame: RigFrame) -> MapTree:
     # A joint's parts reach about twice as far from its pivot as their centroid.
     tips = frame.pivots + 2.0 * (frame.centroids - frame.pivots)
     tips_n = (tips - origin) / frame.height
+    sides = rig_sides(frame, tips_n[:, 0])
+    # a piece of the trunk a limb narrows out of (usdrig.rig.narrowing) is on the plane
+    pieces = np.asarray(rig.info.get("trunk_components", ()), np.int64)
+    sides[np.unique(rig.component_joint[pieces])] = 0.0
+    # the root is the hips the mapping roots at, where the limbs leave: on the plane
+    sides[0] = 0.0
     return MapTree(
         names=rig.joint_names,
         parents=rig.joint_parents,
@@ -193,7 +208,7 @@ def rig_map_tree(rig: Rig, frame: RigFrame) -> MapTree:
         share=frame.area / total,
         tips=tips_n,
         grounded=rig_grounded(frame),
-        sides=rig_sides(frame, tips_n[:, 0]),
+        sides=sides,
         elongation=subtree_elongation(rig.joint_parents, frame.support),
     )
 

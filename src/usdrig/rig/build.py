@@ -20,9 +20,10 @@ from usdrig.errors import InputError
 from usdrig.rig.clustering import Clustering, ClusterInput, Criteria, collapse
 from usdrig.rig.components import Model
 from usdrig.rig.contact import ContactGraph, contact_graph
+from usdrig.rig.narrowing import lateral_limbs
 from usdrig.rig.rigged import Rig, grounded_joints, hips_pivot
 from usdrig.rig.sampling import Samples, sample_components
-from usdrig.rig.symmetry import sides
+from usdrig.rig.symmetry import CENTRE, mirror_plane, sides
 from usdrig.rig.tree import build_tree
 
 # The readings of the paper's collapse criteria that usdrig uses; docs/rigging.md
@@ -57,6 +58,8 @@ class RigOptions:
     prim_groups: bool = True
     # Keep mirrored parts apart from the centre and from each other (usdrig.rig.symmetry).
     symmetry: bool = True
+    # Keep a limb apart from the piece of trunk it narrows out of (usdrig.rig.narrowing).
+    narrowing: bool = True
     seed: int = 0
 
 
@@ -120,13 +123,37 @@ def rig_model(model: Model, options: RigOptions | None = None) -> RigResult:
     inp = cluster_input(graph, samples, diagonal)
     preset = model.scene.prims.groups[model.component_prim] if opts.prim_groups else None
     side = None
+    apart = None
     if opts.symmetry:
         side, _axis = sides(samples.centroid, samples.area, diagonal)
     high = collapse(inp, opts.high, preset=preset, sides=side)
-    low = collapse(inp, opts.low, start=high)
+    if opts.symmetry and opts.narrowing:
+        # Where a piece of the trunk narrows into a limb, the two never share a
+        # joint: the collapse runs again with them apart (usdrig.rig.narrowing).
+        axis, mid = mirror_plane(samples.centroid, samples.area, diagonal)
+        up = 2 if model.scene.up_axis == "Z" else 1
+        apart = lateral_limbs(
+            high.labels,
+            samples.points,
+            samples.component,
+            samples.centroid,
+            samples.area,
+            axis,
+            mid,
+            float(hi[up] - lo[up]) or diagonal,
+            preset,
+        )
+        if apart is not None:
+            high = collapse(inp, opts.high, preset=preset, sides=side, apart=apart)
+    low = collapse(inp, opts.low, start=high, apart=apart)
     t["clustering"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     weight = np.maximum(graph.touch.sum(axis=1).astype(np.float64), 1.0)
+    central = None
+    if side is not None:
+        masks = np.zeros(high.n_clusters, np.int64)
+        np.bitwise_or.at(masks, high.labels, side)
+        central = masks == CENTRE
     tree = build_tree(
         high.labels,
         high.n_clusters,
@@ -135,12 +162,19 @@ def rig_model(model: Model, options: RigOptions | None = None) -> RigResult:
         weight,
         samples.centroid,
         samples.area,
+        central,
     )
     # Joint k is cluster tree.order[k]; every component follows its cluster's joint.
     joint_of_cluster = np.empty(high.n_clusters, np.int64)
     joint_of_cluster[tree.order] = np.arange(high.n_clusters)
     component_joint = joint_of_cluster[high.labels]
     names = joint_names(model, component_joint, tree.parents, samples.area)
+    # The components on the trunk's side of a narrowing: the joints holding them
+    # are pieces of the trunk (half a chest an arm leaves), which the mapping
+    # keeps on the mirror plane. Components, not joint names: re-rooting renames.
+    trunk_pieces: list[int] = []
+    if apart is not None:
+        trunk_pieces = np.flatnonzero((apart >= 0) & (apart % 2 == 0)).tolist()
     t["tree"] = time.perf_counter() - t0
     rig = Rig(
         model=model,
@@ -158,6 +192,7 @@ def rig_model(model: Model, options: RigOptions | None = None) -> RigResult:
             "pieces_before_repair": graph.pieces_before_repair,
             "epsilon": opts.epsilon,
             "root_component": tree.root_node,
+            "trunk_components": trunk_pieces,
         },
     )
     root = hips_root(rig, samples.area)

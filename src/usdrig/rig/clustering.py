@@ -136,9 +136,18 @@ def initial_quadrics(centres: np.ndarray, edges: np.ndarray) -> np.ndarray:
 class _State:
     """Mutable collapse state; lives only inside :func:`collapse`."""
 
-    def __init__(self, inp: ClusterInput, sides: np.ndarray | None = None) -> None:
+    def __init__(
+        self, inp: ClusterInput, sides: np.ndarray | None = None, apart: np.ndarray | None = None
+    ) -> None:
         n = inp.n_nodes
         self.inp = inp
+        # Per node, {group: side bits} of the apart groups its members are in
+        # (see collapse's *apart*): no node may hold both sides of a group.
+        self.apart: list[dict[int, int]] = [{} for _ in range(n)]
+        if apart is not None:
+            for a, code in enumerate(apart.tolist()):
+                if code >= 0:
+                    self.apart[a] = {code // 2: 1 << (code % 2)}
         # Bit mask per node of the symmetry sides its members are on (1 centre,
         # 2 one side, 4 the other; 0 unconstrained).
         self.side = np.zeros(n, np.int64) if sides is None else sides.astype(np.int64).copy()
@@ -190,6 +199,9 @@ class _State:
         return w1 * shape + w2 * length * (self.sum_lengths(i) + self.sum_lengths(j))
 
     def collapsible(self, i: int, j: int, crit: Criteria) -> bool:
+        ai, aj = self.apart[i], self.apart[j]
+        if ai and aj and any(ai[g] | aj.get(g, 0) == 3 for g in ai):
+            return False
         di, dj = len(self.nbr[i]), len(self.nbr[j])
         mask = self.side[i] | self.side[j]
         if mask in _MIXED_SIDES:
@@ -273,6 +285,9 @@ class _State:
         self.samples[i] += self.samples[j]
         self.size[i] += self.size[j]
         self.side[i] = side
+        for g, bits in self.apart[j].items():
+            self.apart[i][g] = self.apart[i].get(g, 0) | bits
+        self.apart[j] = {}
         self.nbr[i].pop(j, None)  # preset merges join nodes that need not touch
         self.nbr[j].pop(i, None)
         for k, ej in self.nbr[j].items():
@@ -319,6 +334,7 @@ def collapse(
     start: Clustering | None = None,
     preset: np.ndarray | None = None,
     sides: np.ndarray | None = None,
+    apart: np.ndarray | None = None,
 ) -> Clustering:
     """Collapse collapsible edges, lowest cost first, until none is left.
 
@@ -342,12 +358,17 @@ def collapse(
     sides : (C,) int, optional
         Symmetry side bit masks (see :func:`usdrig.rig.symmetry.sides`): no collapse
         joins the centre of a mirror-symmetric model with one side, or two sides.
+    apart : (C,) int, optional
+        ``2 * g + s`` puts a node on side ``s`` (0 or 1) of group ``g``, -1 in
+        none: no collapse joins the two sides of a group (a trunk and a limb
+        leaving it, :mod:`usdrig.rig.narrowing`). Preset and replayed merges
+        are not checked.
 
     Returns
     -------
     Clustering
     """
-    st = _State(inp, sides)
+    st = _State(inp, sides, apart)
     if preset is not None and start is None:
         for members in _preset_groups(preset):
             for j in members[1:]:

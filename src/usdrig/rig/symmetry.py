@@ -44,8 +44,31 @@ def sides(centroids: np.ndarray, areas: np.ndarray, diagonal: float) -> tuple[np
     """
     c = centroids.shape[0]
     masks = np.zeros(c, np.int64)
-    if c < 3:
+    axis, mid, ok = _plane(centroids, areas, diagonal)
+    if axis < 0:
         return masks, -1
+    tol = tolerances.SYMMETRY_TOLERANCE * diagonal
+    offset = centroids[:, axis] - mid
+    on_plane = np.abs(offset) <= tol
+    masks[ok & on_plane] = CENTRE
+    masks[ok & ~on_plane & (offset < 0)] = SIDE_A
+    masks[ok & ~on_plane & (offset > 0)] = SIDE_B
+    return masks, axis
+
+
+def mirror_plane(centroids: np.ndarray, areas: np.ndarray, diagonal: float) -> tuple[int, float]:
+    """The mirror plane :func:`sides` finds: its axis (-1 if none) and where on it."""
+    axis, mid, _ok = _plane(centroids, areas, diagonal)
+    return axis, mid
+
+
+def _plane(
+    centroids: np.ndarray, areas: np.ndarray, diagonal: float
+) -> tuple[int, float, np.ndarray | None]:
+    """Axis, position and per-component twin flags of the best mirror plane."""
+    c = centroids.shape[0]
+    if c < 3:
+        return -1, 0.0, None
     tol = tolerances.SYMMETRY_TOLERANCE * diagonal
     lo, hi = centroids.min(axis=0), centroids.max(axis=0)
     total = float(areas.sum()) or 1.0
@@ -67,11 +90,6 @@ def sides(centroids: np.ndarray, areas: np.ndarray, diagonal: float) -> tuple[np
                 best = (score, axis, (mid, ok))
     score, axis, found = best
     if axis < 0 or score < tolerances.SYMMETRY_MIN_AREA:
-        return masks, -1
+        return -1, 0.0, None
     mid, ok = found
-    offset = centroids[:, axis] - mid
-    on_plane = np.abs(offset) <= tol
-    masks[ok & on_plane] = CENTRE
-    masks[ok & ~on_plane & (offset < 0)] = SIDE_A
-    masks[ok & ~on_plane & (offset > 0)] = SIDE_B
-    return masks, axis
+    return axis, float(mid), ok

@@ -92,6 +92,7 @@ def build_tree(
     node_weight: np.ndarray,
     node_centres: np.ndarray,
     node_areas: np.ndarray,
+    central: np.ndarray | None = None,
 ) -> JointTree:
     """Root, spanning tree and pivots of a clustering.
 
@@ -104,6 +105,12 @@ def build_tree(
     node_weight : (E,) contact strength of each edge (contact samples; > 0)
     node_centres : (C, 3) component centres
     node_areas : (C,) component areas
+    central : (K,) bool, optional
+        Clusters on the mirror plane of a symmetric model. The edges between
+        two of them join the tree first (by contact, as all edges), so the
+        trunk is one subtree and a limb never carries a piece of it: BrainStem's
+        neck ring touches both halves of its chest, more than the spine below
+        it, and had hung the head and the right arm from the left half.
     """
     c = labels.shape[0]
     ends = node_centres[node_edges]
@@ -131,6 +138,8 @@ def build_tree(
     ca, cb = np.divmod(uk, n_clusters)
     # Maximum spanning tree = minimum spanning tree of (max + 1 - w); deterministic.
     cost = (wsum.max() + 1.0) - wsum
+    if central is not None:
+        cost = cost + np.where(central[ca] & central[cb], 0.0, wsum.max() + 1.0)
     mst = minimum_spanning_tree(coo_matrix((cost, (ca, cb)), shape=(n_clusters,) * 2)).tocoo()
     sym = coo_matrix(
         (np.r_[mst.data, mst.data], (np.r_[mst.row, mst.col], np.r_[mst.col, mst.row])),
