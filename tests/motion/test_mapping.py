@@ -607,7 +607,9 @@ def test_brainstem_swings_its_arms(shared_data, clip: str) -> None:
     agreement 0.68 to 0.69; 0.86 to 0.93 now). The rig splits each arm off where
     the chest narrows into it (usdrig.rig.narrowing), the chest halves stay the
     trunk, and every part beyond the shoulders (a third of the height out) moves
-    with a clip arm joint on its side; no half of the chest takes a limb joint."""
+    with a clip arm joint on its side; no half of the chest takes a limb joint.
+    The mapping roots it at hips on the mirror plane (semantic agreement in the
+    dance 0.855 with its right thigh as the hips, 0.932 now)."""
     model = shared_data / "meshes" / "brainstem" / "BrainStem.glb"
     details = rig_model(split(load_scene(model), "islands"))
     an = animate(details, load_motion(shared_data / "motion" / "clips" / clip))
@@ -627,6 +629,11 @@ def test_brainstem_swings_its_arms(shared_data, clip: str) -> None:
         assert joint_side(driver) == side and arm, (rig.joint_names[rig.component_joint[c]], driver)
         checked.add(side)
     assert checked == {"L", "R"}
+    # the mapping is rooted at hips on the mirror plane: in the dance, its right
+    # thigh with half its hips (nearest the clip's hips) had been the root
+    root = rig.component_joint == 0
+    area = details.samples.area
+    assert abs(float(np.average(x[root], weights=area[root])) - mid) < 0.03 * height
     pieces = np.unique(rig.component_joint[np.asarray(rig.info["trunk_components"])])
     assert pieces.size >= 2
     for j in pieces.tolist():

@@ -49,6 +49,7 @@ def mapping_root(
     positions: np.ndarray,
     hips: np.ndarray,
     grounded: np.ndarray | None = None,
+    sides: np.ndarray | None = None,
 ) -> int:
     """The joint the mapping roots the rig at: where the legs meet, near the clip's hips.
 
@@ -62,13 +63,17 @@ def mapping_root(
     central joints (tree betweenness at least half the highest): the tree's
     centre alone was a shoulder part on BrainStem. The candidate nearest the
     clip's hips (both skeletons at unit height, ground at 0, centred) roots
-    the mapping. Ties: larger area, lower index.
+    the mapping, among those on the mirror plane when *sides* puts any there:
+    a clip's hips are on its plane, and BrainStem's right thigh with half its
+    hips, nearest the dance's hips, had rooted it as the hips (the thigh then
+    moved as the hips, not as a leg). Ties: larger area, lower index.
 
     Parameters
     ----------
     positions : (K, 3) the rig's joint pivots, unit height (``rig_map_tree``)
     hips : (3,) the clip's hips, the same way (``motion_map_tree``)
     grounded : (K,) bool, the joints that reach the ground (``MapTree.grounded``)
+    sides : (K,) the side of the mirror plane of each joint (``MapTree.sides``)
     """
     area = np.bincount(rig.component_joint, weights=areas, minlength=rig.n_joints)
     if grounded is not None and grounded.any():
@@ -78,6 +83,8 @@ def mapping_root(
         central = (
             np.flatnonzero(bet >= 0.5 * bet.max()) if bet.max() > 0 else np.arange(rig.n_joints)
         )
+    if sides is not None and np.any(sides[central] == 0):
+        central = central[sides[central] == 0]
     dist = np.linalg.norm(positions[central] - hips, axis=1)
     order = np.lexsort((central, -area[central], np.round(dist, 9)))
     return int(central[order[0]])
@@ -136,9 +143,13 @@ def animate(
     except ValueError as exc:
         raise InputError(str(exc), file=motion.file or None, hint="use Y or Z") from exc
     joints = motion_subtree(motion, frame.hips)
-    as_rigged = rig_map_tree(details.rig, rig_frame(details.rig, centroids, areas))
+    as_rigged = rig_map_tree(
+        details.rig, rig_frame(details.rig, centroids, areas), root_on_plane=False
+    )
     hips = motion_map_tree(motion, frame, joints).positions[0]
-    root = mapping_root(details.rig, areas, as_rigged.positions, hips, as_rigged.grounded)
+    root = mapping_root(
+        details.rig, areas, as_rigged.positions, hips, as_rigged.grounded, as_rigged.sides
+    )
     rig = reroot(details.rig, root, areas, centroids)
     rf = rig_frame(
         rig,

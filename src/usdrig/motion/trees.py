@@ -188,8 +188,12 @@ _DIRECTIONS = np.array(
 )
 
 
-def rig_map_tree(rig: Rig, frame: RigFrame) -> MapTree:
-    """The rig's joints as a :class:`MapTree` (unit height, ground at 0, centred)."""
+def rig_map_tree(rig: Rig, frame: RigFrame, root_on_plane: bool = True) -> MapTree:
+    """The rig's joints as a :class:`MapTree` (unit height, ground at 0, centred).
+
+    *root_on_plane*: the root is the hips the mapping roots at, on the mirror
+    plane whatever its parts' sides (False: by its parts, to choose that root).
+    """
     origin = frame.centre + np.array([0.0, frame.ground, 0.0])
     total = float(frame.area.sum()) or 1.0
     # A joint's parts reach about twice as far from its pivot as their centroid.
@@ -199,8 +203,8 @@ def rig_map_tree(rig: Rig, frame: RigFrame) -> MapTree:
     # a piece of the trunk a limb narrows out of (usdrig.rig.narrowing) is on the plane
     pieces = np.asarray(rig.info.get("trunk_components", ()), np.int64)
     sides[np.unique(rig.component_joint[pieces])] = 0.0
-    # the root is the hips the mapping roots at, where the limbs leave: on the plane
-    sides[0] = 0.0
+    if root_on_plane:  # the hips the mapping roots at, where the limbs leave
+        sides[0] = 0.0
     return MapTree(
         names=rig.joint_names,
         parents=rig.joint_parents,
