@@ -565,6 +565,21 @@ def test_balls_on_the_body_are_no_arms(shared_data) -> None:
         assert joint_side(src["Sphere"]) is None, (clip, src)
 
 
+def test_the_limb_that_fits_best_takes_the_clip_arm(shared_data) -> None:
+    """Enemy_Large_Gun's back plates hang along its body and leave the trunk
+    lower than its gun arms; in the dance they fit the clip's arms twice as
+    badly (6.3 against 3.0 per node) but, attached lower, had taken them
+    (semantic agreement 0.711, 0.938 now). The gun arms are its arms."""
+    model = shared_data / "meshes" / "quaternius-cyberpunk" / "Enemy_Large_Gun.glb"
+    details = rig_model(split(load_scene(model), "islands"))
+    an = animate(details, load_motion(shared_data / "motion" / "clips" / "jesse_dance.bvh"))
+    src = dict(zip(an.rig.joint_names, an.mapping.source_names, strict=True))
+    pairs = (("Cylinder_001_17", "Cylinder_001_4", "R"), ("Cylinder_001_18", "Cylinder_001_5", "L"))
+    for gun, plate, side in pairs:
+        assert joint_side(src[gun]) == side, src  # a gun arm, driven by the clip's arm
+        assert joint_side(src[plate]) is None, src  # a plate, with the body
+
+
 def test_one_clip_limb_per_rig_limb(shared_data) -> None:
     """The Kenney mini's left leg has a side part at its knee (body_mesh_6); in a
     frame of the dance the mapping chose it for the clip's left hand and, the leg

@@ -433,10 +433,13 @@ def map_skeletons(
     # Ours: one rig limb per clip limb. A clip limb (an arm, a leg: the subtree
     # from its first joint off the mirror plane) drives one rig limb; another
     # rig limb that chose it has no counterpart in the clip and follows its
-    # parent (a toy's ears are not a second pair of arms). A clip's limbs leave
-    # its trunk below the head, so the rig limbs that leave the trunk lowest
-    # choose first (a toy's arms may hang from its big head, but hair on the
-    # head is no arm when the body has arms of its own), ties in order of cost.
+    # parent (a toy's ears are not a second pair of arms). The rig limb that
+    # fits the clip limb best (cost per node) chooses first: the cyberpunk
+    # walker's back plates, hanging along its body, leave the trunk lower than
+    # its gun arms and had taken the clip's arms in the dance while fitting
+    # them twice as badly (6.3 against 3.0 per node); ears and hair on a head
+    # are told by the rule above, so leaving the trunk lowest no longer needs
+    # to come first (measured: no other of the 51 runs changed).
     # Legs that reach the ground on the clip leg's side share it (a spider's
     # eight legs walk with a biped's two); a cape or a tail reaching the ground
     # on the mirror plane is no leg. Without ground facts (trees made by hand)
@@ -483,10 +486,8 @@ def map_skeletons(
         # Walking legs choose first: a rig limb that carries the body to the
         # ground on its side is that leg, whatever its side parts chose
         # (BrainStem's thigh shells, branches of its leg, had taken the clip's
-        # hand for the whole leg).
-        for i in sorted(
-            np.flatnonzero(kept).tolist(), key=lambda i: (not walking(i), attach_y(i), rank(i))
-        ):
+        # hand for the whole leg); then by fit.
+        for i in sorted(np.flatnonzero(kept).tolist(), key=lambda i: (not walking(i), rank(i))):
             leaf, m_leaf = int(r_br[i][-1]), int(m_br[best[i][1]][-1])
             limb = int(m_limb[m_leaf])
             if limb < 0:
