@@ -103,6 +103,36 @@ def test_satellites_join_their_host() -> None:
     assert off.n_clusters == 8
 
 
+def test_mirrored_satellites_join_a_head_on_the_plane() -> None:
+    """An eye and a brow on each side of a head (mirror twins, side masks 2 and
+    4), each eye touching its brow and the head, each brow the head: with the
+    symmetry rule they had stayed four joints (the KayKit Barbarian's eyes and
+    brows: ARI 0.347); as satellites of the head they join it (0.499), and
+    the two sides still never join each other away from it."""
+    from dataclasses import replace
+
+    # 0 head (centre); 1 left eye, 2 left brow, 3 right eye, 4 right brow;
+    # 5 a left arm and 6 a right arm, touching only the head
+    centres = [
+        [0, 0, 0],
+        [1, 0.2, 0],
+        [1, 0.6, 0],
+        [-1, 0.2, 0],
+        [-1, 0.6, 0],
+        [3, 0, 0],
+        [-3, 0, 0],
+    ]
+    edges = [[0, 1], [0, 2], [1, 2], [0, 3], [0, 4], [3, 4], [0, 5], [0, 6]]
+    inp = replace(make_input(centres, edges), areas=np.array([20.0, 0.5, 0.5, 0.5, 0.5, 4, 4]))
+    sides = np.array([1, 4, 4, 2, 2, 4, 2])
+    res = collapse(inp, Criteria(branch="", cycle=False, satellite=0.1), sides=sides)
+    labels = res.labels.tolist()
+    assert labels[0] == labels[1] == labels[2] == labels[3] == labels[4]
+    assert len({labels[0], labels[5], labels[6]}) == 3  # arms are no satellites
+    alone = collapse(inp, Criteria(branch="", cycle=False), sides=sides)
+    assert alone.n_clusters == 7
+
+
 def test_low_resolution_continues_from_high_resolution() -> None:
     centres = [[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0], [3.1, 0, 0]]
     edges = [[0, 1], [1, 2], [2, 3], [3, 4]]

@@ -205,13 +205,22 @@ class _State:
         di, dj = len(self.nbr[i]), len(self.nbr[j])
         mask = self.side[i] | self.side[j]
         if mask in _MIXED_SIDES:
-            # One exception: a mirrored part that is a small leaf on a part of
-            # the plane (an ear or an eye on a head) belongs to it.
-            if crit.leaf_ratio > 0 and mask in (_CENTRE_ONLY | 2, _CENTRE_ONLY | 4):
+            # Exceptions: a mirrored part that is a small leaf on a part of the
+            # plane (an ear or an eye on a head) belongs to it, and so does a
+            # mirrored satellite of it (an eye that also touches a brow, the
+            # brow touching the head too).
+            if mask in (_CENTRE_ONLY | 2, _CENTRE_ONLY | 4):
                 for leaf, host in ((i, j), (j, i)):
                     if (
-                        self._mirrored_leaf_on_plane(leaf, host)
+                        crit.leaf_ratio > 0
+                        and self._mirrored_leaf_on_plane(leaf, host)
                         and self.area[leaf] <= crit.leaf_ratio * self.area[host]
+                    ):
+                        return True
+                    if (
+                        crit.satellite > 0
+                        and self._mirrored_satellite_on_plane(leaf, host)
+                        and self.area[leaf] <= crit.satellite * self.area[host]
                     ):
                         return True
             return False
@@ -263,6 +272,15 @@ class _State:
             a = int(self.parent[a])
         return a
 
+    def _mirrored_satellite_on_plane(self, sat: int, host: int) -> bool:
+        return (
+            self.size[sat] == 1
+            and self.side[sat] in (_SIDE_BITS_A, _SIDE_BITS_B)
+            and bool(self.side[host] & _CENTRE_ONLY)
+            and not self.side[host] & (_SIDE_BITS_A | _SIDE_BITS_B)
+            and host in self.sat_hosts[sat] | self._absorbed_hosts(sat, host)
+        )
+
     def _mirrored_leaf_on_plane(self, leaf: int, host: int) -> bool:
         return (
             len(self.nbr[leaf]) == 1
@@ -276,7 +294,9 @@ class _State:
         side = self.side[i] | self.side[j]
         for leaf, host in ((i, j), (j, i)):
             # An ear absorbed by a head leaves the head a part of the plane.
-            if self._mirrored_leaf_on_plane(leaf, host):
+            if self._mirrored_leaf_on_plane(leaf, host) or self._mirrored_satellite_on_plane(
+                leaf, host
+            ):
                 side = self.side[host]
         self.pos[i] = 0.5 * (self.pos[i] + self.pos[j])
         self.xyz[i] = tuple(self.pos[i].tolist())
