@@ -62,11 +62,17 @@ def lateral_limbs(
     group = 0
     other = [a for a in range(3) if a != axis]
     width = tolerances.NARROWING_BIN * height
-    for k in np.unique(labels).tolist():
-        members = np.flatnonzero(labels == k)
+    # each cluster's members and samples, in one pass over each
+    by_label = np.argsort(labels, kind="stable")
+    cut_m = np.flatnonzero(np.diff(labels[by_label])) + 1
+    sample_label = labels[sample_component]
+    by_sample = np.argsort(sample_label, kind="stable")
+    cut_s = np.searchsorted(sample_label[by_sample], labels[by_label][np.r_[0, cut_m]])
+    cut_s = np.r_[cut_s, sample_label.shape[0]]
+    for g, members in enumerate(np.split(by_label, cut_m)):
         if members.size < 2:
             continue
-        pts = samples[np.isin(sample_component, members)]
+        pts = samples[by_sample[cut_s[g] : cut_s[g + 1]]]
         side = np.sign(np.average(offset[members], weights=np.maximum(areas[members], 1e-30)))
         if side == 0:
             continue
