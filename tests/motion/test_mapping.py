@@ -478,8 +478,14 @@ def test_an_eye_is_not_an_arm(shared_data, clip: str) -> None:
     src = dict(zip(an.rig.joint_names, an.mapping.source_names, strict=True))
     assert joint_side(src["Spike_Shield"]) == "L", src
     assert joint_side(src["Knight_ArmRight"]) == "R", src
+    # the eyes are no arms: joints of their own (before mirrored satellites
+    # joined them to the helmet) follow it, and no joint but the limbs and the
+    # weapons they hold has a clip joint with a side
     for eye in ("Knight_Head_1", "Knight_Head_2", "Knight_Head_3", "Knight_Head_4"):
-        assert src[eye] == "", src
+        assert src.get(eye, "") == "", src
+    limbs = ("Knight_Arm", "Spike_Shield", "_2H_Sword", "_1H_Sword", "Knight_Leg")
+    for joint, driver in src.items():
+        assert joint_side(driver) is None or joint.startswith(limbs), (joint, driver)
 
 
 def test_a_part_straddling_the_mirror_plane_is_on_it() -> None:
@@ -510,8 +516,8 @@ def test_a_robot_whose_torso_leans_off_the_plane_maps_symmetrically(shared_data)
     child of it) part of that limb, and the rule for ears then left the arm to
     follow the trunk while the left arm took the clip's (semantic agreement 0.774,
     0.832 then, 0.859 with its forearms as arms). Its mirror twins map alike: a joint
-    named _L is driven iff its _R twin is, each by the clip's joint on its side, in
-    all three clips."""
+    named _L is driven iff its _R twin is, each by the clip's joint on its side and
+    the same joint of the two clip limbs, in all three clips."""
 
     model = shared_data / "meshes" / "robot-expressive" / "RobotExpressive.glb"
     details = rig_model(split(load_scene(model), "islands"))
@@ -524,6 +530,11 @@ def test_a_robot_whose_torso_leans_off_the_plane_maps_symmetrically(shared_data)
             left, right = src[base + "_L"], src[base + "_R"]
             assert bool(left) == bool(right), (clip, base, src)
             assert not left or (joint_side(left), joint_side(right)) == ("L", "R"), (clip, src)
+            # and by the same joint of the clip's two limbs (in the dance its left
+            # leg had left the trunk at the clip's knee, its right at the thigh)
+            unsided = [n.replace("Left", "").replace("Right", "") for n in (left, right)]
+            unsided = [n[:-2] if n.endswith(("_L", "_R")) else n for n in unsided]
+            assert unsided[0] == unsided[1], (clip, base, left, right)
         # its forearms (Hand_*), six times the surface of its shoulder balls and
         # upper arms, are its arms: they had stayed T-posed while the balls swung
         assert "Arm" in src["Hand_L"] and "Arm" in src["Hand_R"], (clip, src)

@@ -529,6 +529,7 @@ def map_skeletons(
     # Knight's arms had taken the clip's lower back); the joints below it are
     # matched again below that joint (_anchor_limb).
     if grounds_known:
+        anchored: dict[int, tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None]] = {}
         for i in np.flatnonzero(kept).tolist():
             if best[i][1] >= 0:
                 mb = m_br[best[i][1]]
@@ -536,15 +537,15 @@ def map_skeletons(
                     r_along[i][:, None] - m_along[best[i][1]][None, :]
                 )
                 leg = bool(rig.grounded[int(r_br[i][-1])]) and bool(motion.grounded[int(mb[-1])])
-                best[i] = _anchor_limb(
-                    best[i],
-                    r_br[i],
-                    mb,
-                    r_limb,
-                    m_limb,
-                    trellis,
-                    (rig.positions, motion.positions) if leg else None,
-                )
+                bones = (rig.positions, motion.positions) if leg else None
+                anchored[i] = (trellis, bones)
+                best[i] = _anchor_limb(best[i], r_br[i], mb, r_limb, m_limb, trellis, bones)
+        # Mirror twins leave the trunk at the same joint of their clip limbs: a
+        # rig limb and its twin (first joints mirrored across the plane) take
+        # the clip limbs' first or second joints alike, whichever the two cost
+        # less at (RobotExpressive's legs in the dance: the left one from the
+        # clip's knee, the right one from its thigh).
+        best = _twin_anchors(rig, motion, r_br, m_br, r_limb, m_limb, best, anchored)
         # A piece of a limb turns with the clip limb's first joint, as a whole:
         # the larger limb takes the joints below (RobotExpressive's upper arm,
         # below its shoulder ball, had pointed along the clip's fingers); the
@@ -603,6 +604,7 @@ def _anchor_limb(
     m_limb: np.ndarray,
     trellis: np.ndarray,
     along_bones: tuple[np.ndarray, np.ndarray] | None = None,
+    head: int | None = None,
 ) -> tuple[float, int, list[tuple[int, int]]]:
     """*choice* with the rig limb's first joint on one of the clip limb's first two joints.
 
@@ -623,6 +625,8 @@ def _anchor_limb(
     ``LHipJoint``, 42 degrees off its thigh), and a rig's first leg joint that
     points down the leg is its thigh. BrainStem's thighs, on the hip joints by
     position, had been turned out along them: the legs splayed.
+
+    *head* (0 or 1) chooses the head instead (mirror twins, ``_twin_anchors``).
     """
     q, j, pairs = choice
     if j < 0:
@@ -635,6 +639,10 @@ def _anchor_limb(
         return choice  # (a rig root off the mirror plane, BrainStem's thigh, stays the hips)
     k = on_branch.index(root)
     heads = on_branch[k : k + 2]
+    if head is not None:  # that one of the two (usdrig's mirror twins)
+        if k + head >= len(on_branch):
+            return choice
+        heads = [on_branch[k + head]]
     now = dict(pairs).get(first)
     f = on_rig.index(first)
     if along_bones is not None and f + 1 < len(on_rig) and k + 2 < len(on_branch):
@@ -669,6 +677,148 @@ def _anchor_limb(
     limb = set(on_rig[f:])
     above = [(r, mm) for r, mm in pairs if r not in limb]
     return q, j, above + best[1]
+
+
+def _twin_anchors(
+    rig: MapTree,
+    motion: MapTree,
+    r_br: list[np.ndarray],
+    m_br: list[np.ndarray],
+    r_limb: np.ndarray,
+    m_limb: np.ndarray,
+    best: list[tuple[float, int, list[tuple[int, int]]]],
+    anchored: dict[int, tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None]],
+) -> list[tuple[float, int, list[tuple[int, int]]]]:
+    """*best* with mirror-twin rig limbs anchored at the same depth of their clip limbs.
+
+    Twins: two rig limbs' first joints on opposite sides whose positions mirror
+    across the plane (x negated) within ``MAPPING_SIDE_MARGIN`` of the height,
+    each anchored (*anchored*: branch -> its trellis and bone directions) on a
+    clip limb on its side. The depth is the anchored clip joint's place in its
+    clip limb (0: the limb's first joint, 1: the next). When the twins' depths
+    differ, every branch of both is anchored again at the depth whose trellis
+    cost, summed over their limb joints, is lower.
+    """
+    best = list(best)
+    by_first: dict[int, list[int]] = {}
+    for i in anchored:
+        first = int(r_limb[int(r_br[i][-1])])
+        if first >= 0 and int(m_limb[int(m_br[best[i][1]][-1])]) >= 0:
+            by_first.setdefault(first, []).append(i)
+    side = _sides(rig)
+
+    def depth(i: int, first: int) -> int | None:
+        mb = m_br[best[i][1]].tolist()
+        m = dict(best[i][2]).get(first)
+        root = int(m_limb[mb[-1]])
+        if m is None or m not in mb or root not in mb:
+            return None
+        return mb.index(m) - mb.index(root)
+
+    def limb_cost(i: int, choice: tuple[float, int, list[tuple[int, int]]], first: int) -> float:
+        rb, mb = r_br[i].tolist(), m_br[choice[1]].tolist()
+        below = set(rb[rb.index(first) :])
+        trellis = anchored[i][0]
+        return float(
+            sum(trellis[rb.index(r), mb.index(m)] for r, m in choice[2] if r in below and m in mb)
+        )
+
+    firsts = sorted(by_first)
+    for a_pos, f in enumerate(firsts):
+        for g in firsts[a_pos + 1 :]:
+            if side[f] == 0 or side[g] != -side[f]:
+                continue
+            mirrored = rig.positions[g] * np.array([-1.0, 1.0, 1.0])
+            if np.abs(rig.positions[f] - mirrored).max() > tolerances.MAPPING_SIDE_MARGIN:
+                continue
+            branches_ = [(i, f) for i in by_first[f]] + [(i, g) for i in by_first[g]]
+            depths = {depth(i, j) for i, j in branches_}
+            if len(depths) < 2 or None in depths or not depths <= {0, 1}:
+                continue
+            options = {}
+            for d in sorted(depths):
+                moved = {
+                    i: _anchor_limb(
+                        best[i], r_br[i], m_br[best[i][1]], r_limb, m_limb, anchored[i][0], None, d
+                    )
+                    for i, _j in branches_
+                }
+                options[d] = (sum(limb_cost(i, moved[i], j) for i, j in branches_), moved)
+            _cost, moved = min(options.values(), key=lambda o: o[0])
+            for i, choice in moved.items():
+                best[i] = choice
+    # and below the first joints: a twin's branch (its leaf mirrors the other's)
+    # takes the same joints of its clip limb as the other, whichever pairing of
+    # the two costs less (RobotExpressive's walk: one shoe on the clip's toes,
+    # the other on its foot)
+    for a_pos, f in enumerate(firsts):
+        for g in firsts[a_pos + 1 :]:
+            if side[f] == 0 or side[g] != -side[f]:
+                continue
+            mirrored = rig.positions[g] * np.array([-1.0, 1.0, 1.0])
+            if np.abs(rig.positions[f] - mirrored).max() > tolerances.MAPPING_SIDE_MARGIN:
+                continue
+            for i in by_first[f]:
+                leaf = rig.positions[int(r_br[i][-1])] * np.array([-1.0, 1.0, 1.0])
+                near = [
+                    k
+                    for k in by_first[g]
+                    if np.abs(rig.positions[int(r_br[k][-1])] - leaf).max()
+                    <= tolerances.MAPPING_SIDE_MARGIN
+                ]
+                if len(near) == 1:
+                    best = _twin_pairs(r_br, m_br, m_limb, best, anchored, (i, f), (near[0], g))
+    return best
+
+
+def _twin_pairs(
+    r_br: list[np.ndarray],
+    m_br: list[np.ndarray],
+    m_limb: np.ndarray,
+    best: list[tuple[float, int, list[tuple[int, int]]]],
+    anchored: dict[int, tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None]],
+    one: tuple[int, int],
+    other: tuple[int, int],
+) -> list[tuple[float, int, list[tuple[int, int]]]]:
+    """*best* with two twin branches (branch, first joint) paired alike below their
+    first joints: the same steps down the rig limb on the same steps down the
+    clip limb, the cheaper of the two pairings, where both limbs have the shape."""
+
+    def steps(i: int, first: int) -> list[tuple[int, int]] | None:
+        rb, mb = r_br[i].tolist(), m_br[best[i][1]].tolist()
+        root = int(m_limb[mb[-1]])
+        if root not in mb or first not in rb:
+            return None
+        f, k = rb.index(first), mb.index(root)
+        return sorted((rb.index(r) - f, mb.index(m) - k) for r, m in best[i][2] if rb.index(r) >= f)
+
+    def apply(i: int, first: int, rel: list[tuple[int, int]]):
+        rb, mb = r_br[i].tolist(), m_br[best[i][1]].tolist()
+        f, k = rb.index(first), mb.index(int(m_limb[mb[-1]]))
+        if any(f + a >= len(rb) or k + b >= len(mb) for a, b in rel):
+            return None
+        above = [(r, m) for r, m in best[i][2] if rb.index(r) < f]
+        limb = [(rb[f + a], mb[k + b]) for a, b in rel]
+        cost = float(sum(anchored[i][0][f + a, k + b] for a, b in rel))
+        return (best[i][0], best[i][1], above + limb), cost
+
+    (i, f), (j, g) = one, other
+    si, sj = steps(i, f), steps(j, g)
+    if si is None or sj is None or si == sj:
+        return best
+    if len(r_br[i]) - r_br[i].tolist().index(f) != len(r_br[j]) - r_br[j].tolist().index(g):
+        return best
+    options = []
+    for rel in (si, sj):
+        a, b = apply(i, f, rel), apply(j, g, rel)
+        if a is not None and b is not None:
+            options.append((a[1] + b[1], a[0], b[0]))
+    if not options:
+        return best
+    _cost, ci, cj = min(options, key=lambda o: o[0])
+    best = list(best)
+    best[i], best[j] = ci, cj
+    return best
 
 
 def _alternatives(
