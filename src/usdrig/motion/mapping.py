@@ -353,10 +353,12 @@ def map_skeletons(
         first = int(r_limb[int(r_br[i][-1])])
         return float(rig.positions[first, 1]) if first >= 0 else np.inf
 
-    # A group of branches that share no low-resolution limb and chose the same
-    # clip branch (see above) may hold several rig limbs competing for one clip
-    # limb. A clip's arm or leg (a sided limb; a head is not) is a major part
-    # of its body: the cheapest branch (per node) wins, unless what it does not
+    # A group of branches (one low-resolution limb, or branches that share none
+    # and chose the same clip branch, see above) may hold several rig limbs
+    # competing for one clip limb (BrainStem's right arm and a shoulder piece
+    # beside it share a low-resolution limb once half its chest is trunk). A
+    # clip's arm or leg (a sided limb; a head is not) is a major part of its
+    # body: the cheapest branch (per node) wins, unless what it does not
     # share with a branch of another rig limb (another first joint off the
     # mirror plane) is less than MAPPING_MINOR_LIMB of what that one does not
     # share with it: it is then an attachment (an eye, a pad, a tassel), not
