@@ -725,51 +725,45 @@ def _twin_anchors(
             sum(trellis[rb.index(r), mb.index(m)] for r, m in choice[2] if r in below and m in mb)
         )
 
+    flip = np.array([-1.0, 1.0, 1.0])
+
+    def mirror_of(a: int, b: int) -> bool:  # rig joints mirrored across the plane
+        far = np.abs(rig.positions[a] - flip * rig.positions[b]).max()
+        return bool(far <= tolerances.MAPPING_SIDE_MARGIN)
+
     firsts = sorted(by_first)
-    for a_pos, f in enumerate(firsts):
-        for g in firsts[a_pos + 1 :]:
-            if side[f] == 0 or side[g] != -side[f]:
-                continue
-            mirrored = rig.positions[g] * np.array([-1.0, 1.0, 1.0])
-            if np.abs(rig.positions[f] - mirrored).max() > tolerances.MAPPING_SIDE_MARGIN:
-                continue
-            branches_ = [(i, f) for i in by_first[f]] + [(i, g) for i in by_first[g]]
-            depths = {depth(i, j) for i, j in branches_}
-            if len(depths) < 2 or None in depths or not depths <= {0, 1}:
-                continue
-            options = {}
-            for d in sorted(depths):
-                moved = {
-                    i: _anchor_limb(
-                        best[i], r_br[i], m_br[best[i][1]], r_limb, m_limb, anchored[i][0], None, d
-                    )
-                    for i, _j in branches_
-                }
-                options[d] = (sum(limb_cost(i, moved[i], j) for i, j in branches_), moved)
-            _cost, moved = min(options.values(), key=lambda o: o[0])
-            for i, choice in moved.items():
-                best[i] = choice
+    twins = [
+        (f, g)
+        for a_pos, f in enumerate(firsts)
+        for g in firsts[a_pos + 1 :]
+        if side[f] != 0 and side[g] == -side[f] and mirror_of(f, g)
+    ]
+    for f, g in twins:
+        branches_ = [(i, f) for i in by_first[f]] + [(i, g) for i in by_first[g]]
+        depths = {depth(i, j) for i, j in branches_}
+        if len(depths) < 2 or None in depths or not depths <= {0, 1}:
+            continue
+        options = {}
+        for d in sorted(depths):
+            moved = {
+                i: _anchor_limb(
+                    best[i], r_br[i], m_br[best[i][1]], r_limb, m_limb, anchored[i][0], None, d
+                )
+                for i, _j in branches_
+            }
+            options[d] = (sum(limb_cost(i, moved[i], j) for i, j in branches_), moved)
+        _cost, moved = min(options.values(), key=lambda o: o[0])
+        for i, choice in moved.items():
+            best[i] = choice
     # and below the first joints: a twin's branch (its leaf mirrors the other's)
     # takes the same joints of its clip limb as the other, whichever pairing of
     # the two costs less (RobotExpressive's walk: one shoe on the clip's toes,
     # the other on its foot)
-    for a_pos, f in enumerate(firsts):
-        for g in firsts[a_pos + 1 :]:
-            if side[f] == 0 or side[g] != -side[f]:
-                continue
-            mirrored = rig.positions[g] * np.array([-1.0, 1.0, 1.0])
-            if np.abs(rig.positions[f] - mirrored).max() > tolerances.MAPPING_SIDE_MARGIN:
-                continue
-            for i in by_first[f]:
-                leaf = rig.positions[int(r_br[i][-1])] * np.array([-1.0, 1.0, 1.0])
-                near = [
-                    k
-                    for k in by_first[g]
-                    if np.abs(rig.positions[int(r_br[k][-1])] - leaf).max()
-                    <= tolerances.MAPPING_SIDE_MARGIN
-                ]
-                if len(near) == 1:
-                    best = _twin_pairs(r_br, m_br, m_limb, best, anchored, (i, f), (near[0], g))
+    for f, g in twins:
+        for i in by_first[f]:
+            near = [k for k in by_first[g] if mirror_of(int(r_br[i][-1]), int(r_br[k][-1]))]
+            if len(near) == 1:
+                best = _twin_pairs(r_br, m_br, m_limb, best, anchored, (i, f), (near[0], g))
     return best
 
 
@@ -794,7 +788,9 @@ def _twin_pairs(
         f, k = rb.index(first), mb.index(root)
         return sorted((rb.index(r) - f, mb.index(m) - k) for r, m in best[i][2] if rb.index(r) >= f)
 
-    def apply(i: int, first: int, rel: list[tuple[int, int]]):
+    def apply(
+        i: int, first: int, rel: list[tuple[int, int]]
+    ) -> tuple[tuple[float, int, list[tuple[int, int]]], float] | None:
         rb, mb = r_br[i].tolist(), m_br[best[i][1]].tolist()
         f, k = rb.index(first), mb.index(int(m_limb[mb[-1]]))
         if any(f + a >= len(rb) or k + b >= len(mb) for a, b in rel):

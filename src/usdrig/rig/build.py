@@ -23,7 +23,7 @@ from usdrig.rig.contact import ContactGraph, contact_graph
 from usdrig.rig.narrowing import lateral_limbs
 from usdrig.rig.rigged import Rig, grounded_joints, hips_pivot
 from usdrig.rig.sampling import Samples, sample_components
-from usdrig.rig.symmetry import CENTRE, mirror_plane, sides
+from usdrig.rig.symmetry import CENTRE, sides_and_plane
 from usdrig.rig.tree import build_tree
 
 # The readings of the paper's collapse criteria that usdrig uses; docs/rigging.md
@@ -125,12 +125,11 @@ def rig_model(model: Model, options: RigOptions | None = None) -> RigResult:
     side = None
     apart = None
     if opts.symmetry:
-        side, _axis = sides(samples.centroid, samples.area, diagonal)
+        side, axis, mid = sides_and_plane(samples.centroid, samples.area, diagonal)
     high = collapse(inp, opts.high, preset=preset, sides=side)
     if opts.symmetry and opts.narrowing:
         # Where a piece of the trunk narrows into a limb, the two never share a
         # joint: the collapse runs again with them apart (usdrig.rig.narrowing).
-        axis, mid = mirror_plane(samples.centroid, samples.area, diagonal)
         up = 2 if model.scene.up_axis == "Z" else 1
         apart = lateral_limbs(
             high.labels,

@@ -53,11 +53,12 @@ def lateral_limbs(
         return None
     n = labels.shape[0]
     offset = centroids[:, axis] - mid
-    if preset is not None:
+    if preset is not None and (preset >= 0).any():
         # a rigid group of the file is judged by its centre, and goes whole
-        for g in np.unique(preset[preset >= 0]).tolist():
-            members = preset == g
-            offset[members] = np.average(offset[members], weights=np.maximum(areas[members], 1e-30))
+        grouped = preset >= 0
+        _ids, g = np.unique(preset[grouped], return_inverse=True)
+        w = np.maximum(areas[grouped], 1e-30)
+        offset[grouped] = (np.bincount(g, w * offset[grouped]) / np.bincount(g, w))[g]
     apart = np.full(n, -1, np.int64)
     group = 0
     other = [a for a in range(3) if a != axis]

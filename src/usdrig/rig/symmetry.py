@@ -42,18 +42,26 @@ def sides(centroids: np.ndarray, areas: np.ndarray, diagonal: float) -> tuple[np
         model is not symmetric enough (less than ``SYMMETRY_MIN_AREA`` of its
         area matched).
     """
+    masks, axis, _mid = sides_and_plane(centroids, areas, diagonal)
+    return masks, axis
+
+
+def sides_and_plane(
+    centroids: np.ndarray, areas: np.ndarray, diagonal: float
+) -> tuple[np.ndarray, int, float]:
+    """:func:`sides` and where on its axis the plane lies (0.0 without one)."""
     c = centroids.shape[0]
     masks = np.zeros(c, np.int64)
     axis, mid, ok = _plane(centroids, areas, diagonal)
     if axis < 0:
-        return masks, -1
+        return masks, -1, 0.0
     tol = tolerances.SYMMETRY_TOLERANCE * diagonal
     offset = centroids[:, axis] - mid
     on_plane = np.abs(offset) <= tol
     masks[ok & on_plane] = CENTRE
     masks[ok & ~on_plane & (offset < 0)] = SIDE_A
     masks[ok & ~on_plane & (offset > 0)] = SIDE_B
-    return masks, axis
+    return masks, axis, mid
 
 
 def mirror_plane(centroids: np.ndarray, areas: np.ndarray, diagonal: float) -> tuple[int, float]:
