@@ -133,6 +133,51 @@ def test_mirrored_satellites_join_a_head_on_the_plane() -> None:
     assert alone.n_clusters == 7
 
 
+def test_mirrored_parts_attached_to_a_head_on_the_plane_join_it() -> None:
+    """Locks of hair on each side of a head (mirror twins), most of their
+    surface on the head and touching each other, and a lock tip touching only
+    its lock: no leaves and no satellites, so with the symmetry rule they had
+    stayed joints of their own (the Quaternius Soldier's helmet and hair: ARI
+    0.176); attached to the head (at least Criteria.attach of their samples on
+    it) they join it and the head stays on the plane (0.995). Arms, touching
+    the head with a tenth of their samples, stay apart."""
+    from dataclasses import replace
+
+    # 0 head (centre); 1, 2 left locks, 3 left tip; 4, 5 right locks, 6 right
+    # tip; 7 left arm, 8 right arm
+    centres = [
+        [0, 0, 0],
+        [1, 0.2, 0],
+        [1, 0.6, 0],
+        [1.5, 0.8, 0],
+        [-1, 0.2, 0],
+        [-1, 0.6, 0],
+        [-1.5, 0.8, 0],
+        [3, 0, 0],
+        [-3, 0, 0],
+    ]
+    edges = [[0, 1], [0, 2], [1, 2], [2, 3], [0, 4], [0, 5], [4, 5], [5, 6], [0, 7], [0, 8]]
+    touch = [[5, 60], [5, 55], [20, 20], [10, 10], [5, 60], [5, 55], [20, 20], [10, 10]]
+    touch += [[5, 10], [5, 10]]
+    inp = replace(make_input(centres, edges, touch), areas=np.array([20.0] + [1.0] * 6 + [4, 4]))
+    sides = np.array([1, 4, 4, 4, 2, 2, 2, 4, 2])
+    res = collapse(inp, Criteria(branch="", cycle=False, attach=0.4), sides=sides)
+    labels = res.labels.tolist()
+    assert labels[0] == labels[1] == labels[2] == labels[4] == labels[5]
+    # the tips (a tenth on their lock) and the arms stay; no cluster holds both sides
+    assert len({labels[0], labels[3], labels[6], labels[7], labels[8]}) == 5
+    alone = collapse(inp, Criteria(branch="", cycle=False), sides=sides)
+    assert alone.n_clusters == 9
+    # attached parts of one side (the two left locks) join each other as before,
+    # and the pair joins the head too
+    tight = [list(t) for t in touch]
+    tight[2] = [60, 60]
+    tight[6] = [60, 60]
+    inp2 = replace(inp, touch=np.asarray(tight, float))
+    labels = collapse(inp2, Criteria(branch="", cycle=False, attach=0.4), sides=sides).labels
+    assert labels[0] == labels[1] == labels[2] == labels[4] == labels[5]
+
+
 def test_low_resolution_continues_from_high_resolution() -> None:
     centres = [[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0], [3.1, 0, 0]]
     edges = [[0, 1], [1, 2], [2, 3], [3, 4]]

@@ -280,3 +280,20 @@ def test_contact_graph_is_connected_after_repair(shared_data: Path, name: str, r
     # Repair adds at least one edge per extra piece, and only where there were pieces.
     assert g.n_proximity >= g.pieces_before_repair - 1
     assert (g.n_proximity == 0) == (g.pieces_before_repair == 1)
+
+
+# -- the head's parts ---------------------------------------------------------------------
+
+
+def test_the_soldiers_helmet_and_hair_are_one_joint_with_its_head(shared_data: Path) -> None:
+    """The Quaternius Soldier's helmet plates and locks of hair sit on its head
+    (a part of the mirror plane) and touch each other: every part above 85 % of
+    its height shares the head's joint, as its artist rigged it (they had made
+    four joints)."""
+    path = shared_data / "meshes" / "quaternius-modular-women" / "Soldier.glb"
+    res = rig_model(split(load_scene(path)))
+    lo, hi = res.rig.model.scene.bbox
+    y = (res.samples.centroid[:, 1] - lo[1]) / (hi[1] - lo[1])
+    top = np.flatnonzero(y > 0.85)
+    assert top.size >= 20
+    assert len(set(res.rig.component_joint[top].tolist())) == 1

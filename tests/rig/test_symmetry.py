@@ -44,13 +44,41 @@ def test_asymmetric_model_has_no_plane() -> None:
 def test_collapse_keeps_limbs_off_the_centre() -> None:
     c, a = biped_centres()
     edges = [[0, 1], [0, 2], [0, 3], [0, 4], [0, 5]]
-    touch = [[5, 5], [95, 95], [95, 95], [95, 95], [95, 95]]  # limbs deep in the torso
+    touch = [[5, 5], [5, 20], [5, 20], [5, 20], [5, 20]]  # limbs touch the torso at their root
     inp = make_input(c, edges, touch)
-    free = collapse(inp, Criteria(branch="", cycle=False, attach=0.5))
+    from dataclasses import replace
+
+    inp = replace(inp, areas=a)
+    small = Criteria(branch="", cycle=False, min_area=0.5, attach=0.4)  # every small part merges
+    free = collapse(inp, small)
     masks, _ = sides(c, a, diagonal=2.0)
-    kept = collapse(inp, Criteria(branch="", cycle=False, attach=0.5), sides=masks)
-    assert free.n_clusters == 2  # everything but the head merged into the torso
-    assert kept.n_clusters == 6
+    kept = collapse(inp, small, sides=masks)
+    assert free.n_clusters == 1
+    assert kept.n_clusters == 5  # the head joins the torso; the limbs stay off the centre
+
+
+def test_mirrored_parts_lying_on_the_torso_join_it_and_limbs_do_not() -> None:
+    """Four limbs at their root (a fifth of their samples on the torso) and a
+    mirrored pair of pads lying on it (nine tenths): with the symmetry rule the
+    pads join the torso, which stays on the plane, and the limbs stay apart.
+    A pad larger than the torso does not join it (what sits on a part is
+    smaller than it)."""
+    from dataclasses import replace
+
+    c, a = biped_centres()
+    c = np.vstack([c, [[-0.3, 1.1, 0.1], [0.3, 1.1, 0.1]]])
+    a = np.append(a, [0.3, 0.3])
+    edges = [[0, 1], [0, 2], [0, 3], [0, 4], [0, 5], [0, 6], [0, 7]]
+    touch = [[5, 5], [5, 20], [5, 20], [5, 20], [5, 20], [20, 90], [20, 90]]
+    inp = replace(make_input(c, edges, touch), areas=a)
+    masks, _ = sides(c, a, diagonal=2.0)
+    assert masks[6] == SIDE_A and masks[7] == SIDE_B
+    labels = collapse(inp, Criteria(branch="", cycle=False, attach=0.5), sides=masks).labels
+    assert labels[6] == labels[7] == labels[0]
+    assert len(set(labels[[0, 1, 2, 3, 4, 5]].tolist())) == 6
+    big = replace(inp, areas=np.append(a[:6], [5.0, 5.0]))
+    labels = collapse(big, Criteria(branch="", cycle=False, attach=0.5), sides=masks).labels
+    assert len(set(labels.tolist())) == 8
 
 
 def test_spine_junctions_on_the_plane_stay_apart() -> None:

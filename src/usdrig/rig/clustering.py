@@ -61,6 +61,8 @@ class Criteria:
     min_length: float = 0.0  # A.4: edge length below this fraction of the diagonal
     # Ours: the smaller side of the contact is at least this fraction in
     # contact with the other (a bolt or plate sitting on its host); 0 disables.
+    # A mirrored part attached to a part of the plane joins it despite the
+    # symmetry rule (locks of hair on a head), which stays on the plane.
     attach: float = 0.0
     # Ours: a mirrored leaf (one neighbour) on a part of the mirror plane, with
     # at most this fraction of its area, collapses into it despite the
@@ -137,10 +139,15 @@ class _State:
     """Mutable collapse state; lives only inside :func:`collapse`."""
 
     def __init__(
-        self, inp: ClusterInput, sides: np.ndarray | None = None, apart: np.ndarray | None = None
+        self,
+        inp: ClusterInput,
+        sides: np.ndarray | None = None,
+        apart: np.ndarray | None = None,
+        attach: float = 0.0,
     ) -> None:
         n = inp.n_nodes
         self.inp = inp
+        self.attach = attach  # Criteria.attach, for merge() to keep a host on the plane
         # Per node, {group: side bits} of the apart groups its members are in
         # (see collapse's *apart*): no node may hold both sides of a group.
         self.apart: list[dict[int, int]] = [{} for _ in range(n)]
@@ -208,7 +215,7 @@ class _State:
             # Exceptions: a mirrored part that is a small leaf on a part of the
             # plane (an ear or an eye on a head) belongs to it, and so does a
             # mirrored satellite of it (an eye that also touches a brow, the
-            # brow touching the head too).
+            # brow touching the head too) or a mirrored part attached to it.
             if mask in (_CENTRE_ONLY | 2, _CENTRE_ONLY | 4):
                 for leaf, host in ((i, j), (j, i)):
                     if (
@@ -222,6 +229,8 @@ class _State:
                         and self._mirrored_satellite_on_plane(leaf, host)
                         and self.area[leaf] <= crit.satellite * self.area[host]
                     ):
+                        return True
+                    if crit.attach > 0 and self._attached_on_plane(leaf, host, crit.attach):
                         return True
             return False
         if crit.satellite > 0:
@@ -281,6 +290,22 @@ class _State:
             and host in self.sat_hosts[sat] | self._absorbed_hosts(sat, host)
         )
 
+    def _attached_on_plane(self, part: int, host: int, attach: float) -> bool:
+        """*part* is on one side and sits on *host*, a larger part of the plane:
+        at least *attach* of its samples touch it (a lock of hair on a head,
+        whose locks touch each other too, so that they are no satellites).
+
+        A limb leaves its parent: it touches it at its root, with a small share
+        of its samples, and stays apart."""
+        return (
+            self.side[part] in (_SIDE_BITS_A, _SIDE_BITS_B)
+            and self.area[part] <= self.area[host]
+            and bool(self.side[host] & _CENTRE_ONLY)
+            and not self.side[host] & (_SIDE_BITS_A | _SIDE_BITS_B)
+            and host in self.nbr[part]
+            and self.nbr[part][host][1] >= attach * max(self.samples[part], 1.0)
+        )
+
     def _mirrored_leaf_on_plane(self, leaf: int, host: int) -> bool:
         return (
             len(self.nbr[leaf]) == 1
@@ -294,8 +319,10 @@ class _State:
         side = self.side[i] | self.side[j]
         for leaf, host in ((i, j), (j, i)):
             # An ear absorbed by a head leaves the head a part of the plane.
-            if self._mirrored_leaf_on_plane(leaf, host) or self._mirrored_satellite_on_plane(
-                leaf, host
+            if (
+                self._mirrored_leaf_on_plane(leaf, host)
+                or self._mirrored_satellite_on_plane(leaf, host)
+                or (self.attach > 0 and self._attached_on_plane(leaf, host, self.attach))
             ):
                 side = self.side[host]
         self.pos[i] = 0.5 * (self.pos[i] + self.pos[j])
@@ -388,7 +415,7 @@ def collapse(
     -------
     Clustering
     """
-    st = _State(inp, sides, apart)
+    st = _State(inp, sides, apart, criteria.attach)
     if preset is not None and start is None:
         for members in _preset_groups(preset):
             for j in members[1:]:
