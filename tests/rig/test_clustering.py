@@ -133,6 +133,27 @@ def test_mirrored_satellites_join_a_head_on_the_plane() -> None:
     assert alone.n_clusters == 7
 
 
+def test_a_band_riding_on_the_locks_of_a_head_joins_it_with_them() -> None:
+    """Two buns of hair (mirror twins) on a head, and a band across the head
+    that touches the buns but not the head (Kenney mini female-b): the band
+    rides on the head's bumps, so the buns are still satellites of the head
+    and the band joins it after them (they had stayed three joints: ARI 0.248,
+    0.845 now). A finger chain on a palm still stays (its tip has one
+    neighbour)."""
+    from dataclasses import replace
+
+    # 0 head (centre); 1 left bun, 2 right bun, 3 band (centre, touching only
+    # the buns); 4 palm, 5-6 a finger chain
+    centres = [[0, 0, 0], [1, 1, 0], [-1, 1, 0], [0, 1.2, 0], [3, 0, 0], [4, 0, 0], [5, 0, 0]]
+    edges = [[0, 1], [0, 2], [1, 3], [2, 3], [0, 4], [4, 5], [5, 6]]
+    inp = replace(make_input(centres, edges), areas=np.array([20.0, 1, 1, 1, 3, 0.2, 0.2]))
+    sides = np.array([1, 4, 2, 1, 0, 0, 0])
+    res = collapse(inp, Criteria(branch="", cycle=False, satellite=0.1), sides=sides)
+    labels = res.labels.tolist()
+    assert labels[0] == labels[1] == labels[2] == labels[3]
+    assert len({labels[0], labels[4], labels[5], labels[6]}) == 4
+
+
 def test_mirrored_parts_attached_to_a_head_on_the_plane_join_it() -> None:
     """Locks of hair on each side of a head (mirror twins), most of their
     surface on the head and touching each other, and a lock tip touching only

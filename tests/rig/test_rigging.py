@@ -297,3 +297,16 @@ def test_the_soldiers_helmet_and_hair_are_one_joint_with_its_head(shared_data: P
     top = np.flatnonzero(y > 0.85)
     assert top.size >= 20
     assert len(set(res.rig.component_joint[top].tolist())) == 1
+
+
+def test_kenney_female_bs_hair_and_band_are_one_joint_with_its_head(shared_data: Path) -> None:
+    """Kenney mini female-b's buns and side locks sit on its head, and a band
+    across the head touches only them: all of them share the head's joint
+    (they had made five joints; the artist rig has one head joint)."""
+    path = shared_data / "meshes" / "kenney-mini" / "character-female-b.glb"
+    res = rig_model(split(load_scene(path)))
+    lo, hi = res.rig.model.scene.bbox
+    y = (res.samples.centroid[:, 1] - lo[1]) / (hi[1] - lo[1])
+    head = np.flatnonzero(y > 0.5)
+    assert head.size >= 8
+    assert len(set(res.rig.component_joint[head].tolist())) == 1

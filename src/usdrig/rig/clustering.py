@@ -173,13 +173,7 @@ class _State:
             self.nbr[i][j] = [1.0, float(inp.touch[e, 0]), float(inp.touch[e, 1]), nb]
             self.nbr[j][i] = [1.0, float(inp.touch[e, 1]), float(inp.touch[e, 0]), nb]
         # Original nodes each node is a satellite of (see Criteria.satellite).
-        self.sat_hosts: list[frozenset[int]] = [frozenset()] * n
-        for a in range(n):
-            nbrs = self.nbr[a]
-            if len(nbrs) >= 2:
-                self.sat_hosts[a] = frozenset(
-                    h for h in nbrs if all(k == h or k in self.nbr[h] for k in nbrs)
-                )
+        self.sat_hosts = _satellite_hosts(self.nbr)
         self.size = np.ones(n, np.int64)
         self.history: list[tuple[int, int]] = []
         self.costs: list[float] = []
@@ -357,6 +351,36 @@ class _State:
         self.parent[j] = i
         self.history.append((i, j))
         self.costs.append(cost)
+
+
+def _satellite_hosts(nbr: list[dict[int, list[float]]]) -> list[frozenset[int]]:
+    """Per node, the nodes it is a satellite of (see Criteria.satellite).
+
+    *a* is a satellite of a neighbour *h* when it has two or more neighbours
+    and every other one touches *h* too, or only rides on *h*'s bumps: a band
+    across a head that touches the locks of hair on it but not the head
+    itself (two or more neighbours, each touching *h*). Such a band is a
+    satellite of *h* as well; it joins *h* once a lock has.
+    """
+    n = len(nbr)
+    riders: list[frozenset[int]] = [frozenset()] * n
+    for a in range(n):
+        if len(nbr[a]) >= 2:
+            common = None
+            for k in nbr[a]:
+                common = set(nbr[k]) if common is None else common & nbr[k].keys()
+            riders[a] = frozenset(common - {a} - nbr[a].keys())
+    hosts: list[frozenset[int]] = [frozenset()] * n
+    for a in range(n):
+        nbrs = nbr[a]
+        if len(nbrs) >= 2:
+            hosts[a] = (
+                frozenset(
+                    h for h in nbrs if all(k == h or k in nbr[h] or h in riders[k] for k in nbrs)
+                )
+                | riders[a]
+            )
+    return hosts
 
 
 # A cluster may not hold the centre and a side, or both sides, of a mirror-symmetric model.
