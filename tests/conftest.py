@@ -25,6 +25,28 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
 
+# The 17 characters of ../shared/data (under meshes/), which the targets of
+# docs/mapping.md and docs/quality.md apply to.
+CHARACTERS = (
+    "brainstem/BrainStem.glb",
+    "quaternius-mech/George.glb",
+    "quaternius-mech/Leela.glb",
+    "quaternius-platformer/Character.glb",
+    "quaternius-platformer/Bee.glb",
+    "robot-expressive/RobotExpressive.glb",
+    "kenney-mini/character-male-a.glb",
+    "kenney-mini/character-male-b.glb",
+    "kenney-mini/character-female-b.glb",
+    "kenney-platformer/character.glb",
+    "quaternius-cyberpunk/Enemy_Large_Gun.glb",
+    "quaternius-cyberpunk/Enemy_Large.glb",
+    "quaternius-cyberpunk/Enemy_Flying_Gun.glb",
+    "quaternius-modular-women/Soldier.glb",
+    "quaternius-modular-women/Medieval.glb",
+    "kaykit-adventurers/Knight.glb",
+    "kaykit-adventurers/Barbarian.glb",
+)
+
 
 def shared_data_dir() -> Path:
     env = os.environ.get("USDRIG_TEST_DATA")

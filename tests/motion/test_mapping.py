@@ -10,6 +10,7 @@ import networkx as nx
 import numpy as np
 import pytest
 
+from conftest import CHARACTERS
 from usdrig.errors import InputError
 from usdrig.io import load_motion, load_scene
 from usdrig.motion.animate import animate
@@ -679,27 +680,6 @@ def test_a_model_without_legs_maps_its_limbs_to_arms(shared_data, clip: str) -> 
     assert driven, an.mapping.source_names
     legs = ("Leg", "Foot", "Toe", "Hip")
     assert not [s for s in driven if any(w in s for w in legs)], driven
-
-
-CHARACTERS = (
-    "brainstem/BrainStem.glb",
-    "quaternius-mech/George.glb",
-    "quaternius-mech/Leela.glb",
-    "quaternius-platformer/Character.glb",
-    "quaternius-platformer/Bee.glb",
-    "robot-expressive/RobotExpressive.glb",
-    "kenney-mini/character-male-a.glb",
-    "kenney-mini/character-male-b.glb",
-    "kenney-mini/character-female-b.glb",
-    "kenney-platformer/character.glb",
-    "quaternius-cyberpunk/Enemy_Large_Gun.glb",
-    "quaternius-cyberpunk/Enemy_Large.glb",
-    "quaternius-cyberpunk/Enemy_Flying_Gun.glb",
-    "quaternius-modular-women/Soldier.glb",
-    "quaternius-modular-women/Medieval.glb",
-    "kaykit-adventurers/Knight.glb",
-    "kaykit-adventurers/Barbarian.glb",
-)
 
 
 def _limb_class(name: str) -> str:

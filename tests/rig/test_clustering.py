@@ -199,6 +199,59 @@ def test_mirrored_parts_attached_to_a_head_on_the_plane_join_it() -> None:
     assert labels[0] == labels[1] == labels[2] == labels[4] == labels[5]
 
 
+def test_mirror_twins_collapse_together() -> None:
+    """Two mirrored limbs whose greedy order differs (the right one's parts sit
+    a little closer, so it collapses B-C where the left collapses A-B, each
+    collapse taking the other's junction away): with their twins given, the
+    first collapse's mirror image follows at once and the limbs come out with
+    the same joints (the flying robot's two hands had taken different
+    fingers)."""
+    # 0 hub (centre); left A1 B2 C3 D4; right A5 B6 C7 D8, its C nearer B
+    centres = [
+        [0, 0, 0],
+        [-1, 0, 0],
+        [-2, 0, 0],
+        [-2, 1.0, 0],
+        [-3, 0.5, 0],
+        [1, 0, 0],
+        [2, 0, 0],
+        [2, 0.6, 0],
+        [3, 0.5, 0],
+    ]
+    edges = [[0, 1], [1, 2], [1, 3], [2, 3], [2, 4], [3, 4]]
+    edges += [[0, 5], [5, 6], [5, 7], [6, 7], [6, 8], [7, 8]]
+    inp = make_input(centres, edges)
+    sides = np.array([1, 2, 2, 2, 2, 4, 4, 4, 4])
+    twins = np.array([0, 5, 6, 7, 8, 1, 2, 3, 4])
+    crit = Criteria(branch="both", cycle=False)
+    alone = collapse(inp, crit, sides=sides).labels
+    assert alone[1] == alone[2] and alone[6] == alone[7]  # A-B on the left, B-C on the right
+    labels = collapse(inp, crit, sides=sides, twins=twins).labels
+    for a in range(1, 5):
+        for b in range(1, 5):
+            assert (labels[a] == labels[b]) == (labels[a + 4] == labels[b + 4])
+    assert labels[2] == labels[3] and labels[1] != labels[2]
+
+
+def test_twin_contacts_are_read_alike() -> None:
+    """A finger on each hand, 0.5 and 0.36 of its samples on its palm (twins
+    differ by their sampling): alone the attachment test (0.4) joins one
+    finger only; with the twins given, each reads the mean, 0.43, and both
+    join their palm."""
+    # 0 body (centre); 1 left palm, 2 left finger; 3 right palm, 4 right finger
+    centres = [[0, 0, 0], [-1, 0, 0], [-1.5, 0, 0], [1, 0, 0], [1.5, 0, 0]]
+    edges = [[0, 1], [1, 2], [0, 3], [3, 4]]
+    touch = [[5, 5], [20, 50], [5, 5], [20, 36]]
+    inp = make_input(centres, edges, touch)
+    sides = np.array([1, 2, 2, 4, 4])
+    twins = np.array([0, 3, 4, 1, 2])
+    crit = Criteria(branch="", cycle=False, attach=0.4)
+    alone = collapse(inp, crit, sides=sides).labels
+    assert alone[1] == alone[2] and alone[3] != alone[4]
+    labels = collapse(inp, crit, sides=sides, twins=twins).labels
+    assert labels[1] == labels[2] and labels[3] == labels[4] and labels[1] != labels[3]
+
+
 def test_low_resolution_continues_from_high_resolution() -> None:
     centres = [[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0], [3.1, 0, 0]]
     edges = [[0, 1], [1, 2], [2, 3], [3, 4]]

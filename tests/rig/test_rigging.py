@@ -17,7 +17,7 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from conftest import load_benchmark
+from conftest import CHARACTERS, load_benchmark
 from usdrig.demo import write_demo_inputs
 from usdrig.errors import InputError
 from usdrig.io import load_scene
@@ -310,3 +310,35 @@ def test_kenney_female_bs_hair_and_band_are_one_joint_with_its_head(shared_data:
     head = np.flatnonzero(y > 0.5)
     assert head.size >= 8
     assert len(set(res.rig.component_joint[head].tolist())) == 1
+
+
+# BrainStem and Medieval are left out (see the test's docstring).
+TWIN_CHARACTERS = tuple(
+    m for m in CHARACTERS if m.split("/")[1] not in ("BrainStem.glb", "Medieval.glb")
+)
+
+
+@pytest.mark.parametrize("model", TWIN_CHARACTERS, ids=[m.split("/")[1] for m in TWIN_CHARACTERS])
+def test_mirror_twins_get_mirrored_joints(shared_data: Path, model: str) -> None:
+    """For every pair of mirror-twin parts, the twins of the parts sharing one
+    twin's joint are the parts sharing the other's (Leela, Enemy_Large_Gun and
+    the flying robot had 6, 4 and 9 twin pairs without: greedy collapse order
+    and the sampling of twin contacts had decided each side on its own).
+    Left out: BrainStem, whose chest halves are split from its arms by two
+    narrowings that do not mirror exactly (79 of 146 pairs differ), and
+    Medieval, whose left shoulder pad shares a joint with the ponytail, a part
+    without a twin."""
+    from usdrig.rig.symmetry import mirror_twins
+
+    res = rig_model(split(load_scene(shared_data / "meshes" / model)))
+    lo, hi = res.rig.model.scene.bbox
+    twins = mirror_twins(res.samples.centroid, res.samples.area, float(np.linalg.norm(hi - lo)))
+    cj = res.rig.component_joint
+    pairs = 0
+    for a in np.flatnonzero(twins > np.arange(twins.size)).tolist():
+        b = int(twins[a])
+        mates_a = {int(twins[c]) for c in np.flatnonzero(cj == cj[a]) if twins[c] >= 0}
+        mates_b = {int(c) for c in np.flatnonzero(cj == cj[b]) if twins[c] >= 0}
+        assert mates_a == mates_b, (res.rig.joint_names[cj[a]], res.rig.joint_names[cj[b]])
+        pairs += 1
+    assert pairs >= 3

@@ -6,7 +6,7 @@ import numpy as np
 from test_clustering import make_input
 
 from usdrig.rig.clustering import Criteria, collapse
-from usdrig.rig.symmetry import CENTRE, SIDE_A, SIDE_B, sides
+from usdrig.rig.symmetry import CENTRE, SIDE_A, SIDE_B, mirror_twins, sides
 
 
 def biped_centres() -> tuple[np.ndarray, np.ndarray]:
@@ -23,6 +23,16 @@ def test_sides_of_a_biped() -> None:
     masks, axis = sides(c, a, diagonal=2.0)
     assert axis == 0
     assert masks.tolist() == [CENTRE, CENTRE, SIDE_A, SIDE_B, SIDE_A, SIDE_B]
+
+
+def test_mirror_twins_of_a_biped() -> None:
+    c, a = biped_centres()
+    assert mirror_twins(c, a, diagonal=2.0).tolist() == [0, 1, 3, 2, 5, 4]
+    c = np.vstack([c, [[2.5, 1.2, 0.3]]])  # a part without a twin
+    a = np.append(a, 0.2)
+    assert mirror_twins(c, a, diagonal=3.0).tolist() == [0, 1, 3, 2, 5, 4, -1]
+    rng = np.random.default_rng(1)
+    assert (mirror_twins(rng.random((20, 3)), rng.random(20) + 0.1, diagonal=1.7) == -1).all()
 
 
 def test_posed_limb_does_not_move_the_plane_off_the_origin() -> None:

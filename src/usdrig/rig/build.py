@@ -23,7 +23,7 @@ from usdrig.rig.contact import ContactGraph, contact_graph
 from usdrig.rig.narrowing import lateral_limbs
 from usdrig.rig.rigged import Rig, grounded_joints, hips_pivot
 from usdrig.rig.sampling import Samples, sample_components
-from usdrig.rig.symmetry import CENTRE, sides_and_plane
+from usdrig.rig.symmetry import CENTRE, mirror_twins, sides_and_plane
 from usdrig.rig.tree import build_tree
 
 # The readings of the paper's collapse criteria that usdrig uses; docs/rigging.md
@@ -124,8 +124,13 @@ def rig_model(model: Model, options: RigOptions | None = None) -> RigResult:
     preset = model.scene.prims.groups[model.component_prim] if opts.prim_groups else None
     side = None
     apart = None
+    twins = None
     if opts.symmetry:
         side, axis, mid = sides_and_plane(samples.centroid, samples.area, diagonal)
+        twins = mirror_twins(samples.centroid, samples.area, diagonal)
+    # The plain greedy collapse first: where the contact graph cannot cut a
+    # limb from its trunk, they show as one cluster, whose profile the
+    # narrowing reads.
     high = collapse(inp, opts.high, preset=preset, sides=side)
     if opts.symmetry and opts.narrowing:
         # Where a piece of the trunk narrows into a limb, the two never share a
@@ -142,9 +147,11 @@ def rig_model(model: Model, options: RigOptions | None = None) -> RigResult:
             float(hi[up] - lo[up]) or diagonal,
             preset,
         )
-        if apart is not None:
-            high = collapse(inp, opts.high, preset=preset, sides=side, apart=apart)
-    low = collapse(inp, opts.low, start=high, apart=apart)
+    if apart is not None or (twins is not None and (twins >= 0).any()):
+        # Again with the limbs apart from their trunk pieces, and with mirror
+        # twins collapsing together (usdrig.rig.clustering.collapse's twins).
+        high = collapse(inp, opts.high, preset=preset, sides=side, apart=apart, twins=twins)
+    low = collapse(inp, opts.low, start=high, apart=apart, twins=twins)
     t["clustering"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     weight = np.maximum(graph.touch.sum(axis=1).astype(np.float64), 1.0)

@@ -18,6 +18,11 @@ with ``a`` the unit direction of edge (i, k). ``C_sample`` sums over both ends
 so that the cost of an edge does not depend on which end is called i (the
 paper's formula names only i).
 
+Mirror twins (:func:`usdrig.rig.symmetry.mirror_twins`) collapse together:
+their contacts are read as the mean of the two sides' and the mirror image of
+every collapse follows it at once, so that the greedy order cannot give two
+mirrored limbs different joints.
+
 Collapsibility is a :class:`Criteria` object, because the translated
 criteria are ambiguous (``docs/rigging.md`` gives the readings measured and the
 numbers behind the default). Cycle test (A.2): an edge lies on a cycle of the
@@ -31,7 +36,7 @@ from __future__ import annotations
 
 import heapq
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import networkx as nx
 import numpy as np
@@ -175,6 +180,7 @@ class _State:
         # Original nodes each node is a satellite of (see Criteria.satellite).
         self.sat_hosts = _satellite_hosts(self.nbr)
         self.size = np.ones(n, np.int64)
+        self.members: list[list[int]] = [[a] for a in range(n)]
         self.history: list[tuple[int, int]] = []
         self.costs: list[float] = []
         self.xyz: list[tuple[float, float, float]] = [tuple(p) for p in self.pos.tolist()]
@@ -263,6 +269,46 @@ class _State:
                 return True
         return False
 
+    def mirror_pair(
+        self, first: list[int], second: list[int], twins: np.ndarray
+    ) -> tuple[int, int] | None:
+        """The two nodes whose collapse mirrors the collapse just made of the
+        nodes that held *first* and *second*, if any.
+
+        The mirror of a node is the node holding the twins of all its members
+        and nothing else (a node on the plane that is its own mirror: the node
+        it is now part of); a node with a member without a twin has none. The
+        criteria were met by the first pair, and its mirror image is the same
+        decision (the contact fractions of twins differ by their sampling), so
+        only what keeps the structure is checked: the two are adjacent, apart
+        groups stay apart and no node holds both sides.
+        """
+        ends = []
+        for members in (first, second):
+            tw = twins[members]
+            if (tw < 0).any():
+                return None
+            image = set(tw.tolist())
+            roots = {self._root(t) for t in image}
+            if len(roots) != 1:
+                return None
+            (r,) = roots
+            if set(self.members[r]) != image:
+                return None
+            ends.append(r)
+        ti, tj = ends
+        if ti == tj or tj not in self.nbr[ti]:
+            return None
+        return (ti, tj) if ti < tj else (tj, ti)
+
+    def mirror_allowed(self, i: int, j: int) -> bool:
+        """Apart groups stay apart and no node holds both sides."""
+        ai, aj = self.apart[i], self.apart[j]
+        if ai and aj and any(ai[g] | aj.get(g, 0) == 3 for g in ai):
+            return False
+        mask = self.side[i] | self.side[j]
+        return (mask & (_SIDE_BITS_A | _SIDE_BITS_B)) != (_SIDE_BITS_A | _SIDE_BITS_B)
+
     def _absorbed_hosts(self, sat: int, host: int) -> frozenset[int]:
         """{host} if an original host of *sat* now belongs to node *host*, else empty."""
         for h in self.sat_hosts[sat]:
@@ -325,6 +371,8 @@ class _State:
         self.area[i] += self.area[j]
         self.samples[i] += self.samples[j]
         self.size[i] += self.size[j]
+        self.members[i] += self.members[j]
+        self.members[j] = []
         self.side[i] = side
         for g, bits in self.apart[j].items():
             self.apart[i][g] = self.apart[i].get(g, 0) | bits
@@ -406,6 +454,7 @@ def collapse(
     preset: np.ndarray | None = None,
     sides: np.ndarray | None = None,
     apart: np.ndarray | None = None,
+    twins: np.ndarray | None = None,
 ) -> Clustering:
     """Collapse collapsible edges, lowest cost first, until none is left.
 
@@ -434,11 +483,19 @@ def collapse(
         none: no collapse joins the two sides of a group (a trunk and a limb
         leaving it, :mod:`usdrig.rig.narrowing`). Preset and replayed merges
         are not checked.
+    twins : (C,) int, optional
+        Each node's mirror twin (:func:`usdrig.rig.symmetry.mirror_twins`), -1
+        for none: when a collapse joins two nodes, the collapse of their twins'
+        clusters follows at once where it is allowed, so that mirror twins
+        become limbs with the same joints (greedy order alone had let the
+        two hands of a robot take different fingers).
 
     Returns
     -------
     Clustering
     """
+    if twins is not None:
+        inp = symmetric_contacts(inp, twins)
     st = _State(inp, sides, apart, criteria.attach)
     if preset is not None and start is None:
         for members in _preset_groups(preset):
@@ -469,12 +526,48 @@ def collapse(
         if now > c + 1e-12:  # stale: the neighbourhood moved since it was pushed
             heapq.heappush(heap, (now, i, j))
             continue
+        mirror = st.mirror_pair(st.members[i], st.members[j], twins) if twins is not None else None
         st.merge(i, j, now)
-        for k in sorted(st.nbr[i]):
-            if st.collapsible(i, k, criteria):
-                a, b = (i, k) if i < k else (k, i)
-                heapq.heappush(heap, (st.cost(a, b, w1, w2) * norm, a, b))
+        merged = [i]
+        if mirror is not None and mirror != (i, j):
+            a, b = st._root(mirror[0]), st._root(mirror[1])
+            if a != b and b in st.nbr[a] and st.mirror_allowed(a, b):
+                a, b = (a, b) if a < b else (b, a)
+                st.merge(a, b, st.cost(a, b, w1, w2) * norm)
+                merged.append(a)
+        for m in merged:
+            for k in sorted(st.nbr[m]):
+                if st.collapsible(m, k, criteria):
+                    a, b = (m, k) if m < k else (k, m)
+                    heapq.heappush(heap, (st.cost(a, b, w1, w2) * norm, a, b))
     return _result(st, start)
+
+
+def symmetric_contacts(inp: ClusterInput, twins: np.ndarray) -> ClusterInput:
+    """*inp* with the contact of every pair of mirror-twin edges made alike.
+
+    Twin parts touch their twin neighbours with fractions of their samples
+    that differ by the sampling alone (a robot's two hands: 0.41 and 0.35 of a
+    finger's samples on its palm), which the attachment test would read as
+    two decisions. Each end's fraction becomes the mean of its own and its
+    twin's (an edge between twins, two legs touching, evens out its ends).
+    """
+    edges = inp.edges
+    if edges.shape[0] == 0:
+        return inp
+    index = {(int(a), int(b)): e for e, (a, b) in enumerate(edges.tolist())}
+    frac = inp.touch / np.maximum(inp.samples[edges], 1.0)
+    out = frac.copy()
+    for e, (a, b) in enumerate(edges.tolist()):
+        ta, tb = int(twins[a]), int(twins[b])
+        if ta < 0 or tb < 0:
+            continue
+        f = index.get((ta, tb))
+        if f is not None:
+            out[e] = 0.5 * (frac[e] + frac[f])
+        elif (f := index.get((tb, ta))) is not None:
+            out[e] = 0.5 * (frac[e] + frac[f][::-1])
+    return replace(inp, touch=out * np.maximum(inp.samples[edges], 1.0))
 
 
 def _preset_groups(preset: np.ndarray) -> list[np.ndarray]:

@@ -64,6 +64,23 @@ def sides_and_plane(
     return masks, axis, mid
 
 
+def mirror_twins(centroids: np.ndarray, areas: np.ndarray, diagonal: float) -> np.ndarray:
+    """Per component, its mirror twin across the plane :func:`sides` finds: a
+    component of the other side (itself for a part on the plane), -1 for none."""
+    c = centroids.shape[0]
+    twin = -np.ones(c, np.int64)
+    axis, mid, ok = _plane(centroids, areas, diagonal)
+    if axis < 0:
+        return twin
+    mirrored = centroids.copy()
+    mirrored[:, axis] = 2 * mid - mirrored[:, axis]
+    _d, near = cKDTree(centroids).query(mirrored)
+    # a twin of a twin is the part itself: pairs only, where both are matched
+    pair = ok & ok[near] & (near[near] == np.arange(c))
+    twin[pair] = near[pair]
+    return twin
+
+
 def mirror_plane(centroids: np.ndarray, areas: np.ndarray, diagonal: float) -> tuple[int, float]:
     """The mirror plane :func:`sides` finds: its axis (-1 if none) and where on it."""
     axis, mid, _ok = _plane(centroids, areas, diagonal)
