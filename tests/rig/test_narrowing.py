@@ -69,3 +69,22 @@ def test_a_rigid_group_of_the_file_stays_on_one_side() -> None:
         np.zeros(3, np.int64), samples, comp, centroids, areas, 0, 0.0, 1.0, preset
     )
     assert apart is not None and apart[1] == apart[2] != apart[0]
+
+
+def test_mirrored_groups_put_twins_in_the_mirrored_group() -> None:
+    """Two apart groups, a left and a right chest-and-arm half, read on their
+    own: the left one holds a part (4) whose twin (9) the right one left out.
+    The twin joins the right group on the same side of the cut (beyond), and
+    a group whose twins are in no group gets a mirrored group of its own."""
+    from usdrig.rig.narrowing import mirrored_groups
+
+    # left: 0, 1 nearer the plane, 2, 3, 4 beyond (group 0); right: 5, 6
+    # nearer, 7, 8 beyond (group 1), 9 in none; 10 (group 2, beyond) and its
+    # twin 11 in none; 12 without a twin
+    apart = np.array([0, 0, 1, 1, 1, 2, 2, 3, 3, -1, 5, -1, -1])
+    twins = np.array([5, 6, 7, 8, 9, 0, 1, 2, 3, 4, 11, 10, -1])
+    out = mirrored_groups(apart, twins)
+    assert out[:9].tolist() == apart[:9].tolist()
+    assert out[9] == 3  # group 1, beyond
+    assert out[11] == 2 * 3 + 1  # a new group 3, beyond, as its twin
+    assert out[12] == -1

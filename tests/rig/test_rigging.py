@@ -325,7 +325,7 @@ def test_mirror_twins_get_mirrored_joints(shared_data: Path, model: str) -> None
     the flying robot had 6, 4 and 9 twin pairs without: greedy collapse order
     and the sampling of twin contacts had decided each side on its own).
     Left out: BrainStem, whose chest halves are split from its arms by two
-    narrowings that do not mirror exactly (79 of 146 pairs differ), and
+    narrowings that do not mirror exactly (16 of 146 pairs differ), and
     Medieval, whose left shoulder pad shares a joint with the ponytail, a part
     without a twin."""
     from usdrig.rig.symmetry import mirror_twins

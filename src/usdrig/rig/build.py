@@ -20,7 +20,7 @@ from usdrig.errors import InputError
 from usdrig.rig.clustering import Clustering, ClusterInput, Criteria, collapse
 from usdrig.rig.components import Model
 from usdrig.rig.contact import ContactGraph, contact_graph
-from usdrig.rig.narrowing import lateral_limbs
+from usdrig.rig.narrowing import lateral_limbs, mirrored_groups
 from usdrig.rig.rigged import Rig, grounded_joints, hips_pivot
 from usdrig.rig.sampling import Samples, sample_components
 from usdrig.rig.symmetry import CENTRE, mirror_twins, sides_and_plane
@@ -147,6 +147,8 @@ def rig_model(model: Model, options: RigOptions | None = None) -> RigResult:
             float(hi[up] - lo[up]) or diagonal,
             preset,
         )
+        if apart is not None and twins is not None:
+            apart = mirrored_groups(apart, twins)
     if apart is not None or (twins is not None and (twins >= 0).any()):
         # Again with the limbs apart from their trunk pieces, and with mirror
         # twins collapsing together (usdrig.rig.clustering.collapse's twins).

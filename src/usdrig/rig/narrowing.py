@@ -128,3 +128,39 @@ def _narrowing(out: np.ndarray, across: np.ndarray, width: float) -> float | Non
                 return start
             return None
     return None
+
+
+def mirrored_groups(apart: np.ndarray, twins: np.ndarray) -> np.ndarray:
+    """*apart* with every grouped component's mirror twin in the mirrored group.
+
+    :func:`lateral_limbs` reads each side's cluster on its own, and the two
+    sides' clusters are alike but not equal (BrainStem: 82 and 60 components
+    for its two chest-and-arm halves), so 27 of its grouped components had a
+    twin in no group, and the collapse could not give the two sides the same
+    joints. A twin joins the group its side's twins mostly fall in (a group
+    of its own when none does), on the same side of the cut: nearer the plane
+    or beyond.
+    """
+    out = apart.copy()
+    grouped = np.flatnonzero(apart >= 0)
+    if grouped.size == 0:
+        return out
+    group = apart // 2
+    fresh = int(group[grouped].max()) + 1
+    image: dict[int, int] = {}
+    for g in np.unique(group[grouped]).tolist():
+        members = grouped[group[grouped] == g]
+        tw = twins[members]
+        tw = tw[tw >= 0]
+        theirs = group[tw][apart[tw] >= 0]
+        theirs = theirs[theirs != g]
+        if theirs.size:
+            image[g] = int(np.bincount(theirs).argmax())
+        else:
+            image[g] = fresh
+            fresh += 1
+    for a in grouped.tolist():
+        t = int(twins[a])
+        if t >= 0 and t != a and out[t] < 0:
+            out[t] = 2 * image[int(group[a])] + int(apart[a] % 2)
+    return out
