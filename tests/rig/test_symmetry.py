@@ -143,3 +143,17 @@ def test_a_small_mirrored_leaf_joins_the_part_of_the_plane_it_sits_on() -> None:
     joined = collapse(inp, Criteria(branch="", cycle=False, leaf_ratio=0.05), sides=masks)
     assert apart.n_clusters == 3
     assert joined.n_clusters == 1
+
+
+def test_a_twin_is_the_part_of_like_area_among_parts_sharing_a_centre() -> None:
+    """A ring inside a ball on each side, both at one centre (the nested parts
+    of a joint): the nearest reflected centre may be either, so the twin is
+    the one of like area (the ring's twin had been the other side's ball and
+    the ring had had no twin at all)."""
+    # 0 body (centre); 1 left ball, 2 left ring; 3 right ball, 4 right ring;
+    # the right ring sits a hair nearer the reflected left ball than the right ball
+    c = np.array([[0, 0, 0], [-1, 0, 0], [-1, 0, 0], [1.001, 0, 0], [0.9995, 0, 0]], float)
+    a = np.array([10.0, 1.0, 0.6, 1.0, 0.6])
+    assert mirror_twins(c, a, diagonal=3.0).tolist() == [0, 3, 4, 1, 2]
+    masks, _axis = sides(c, a, diagonal=3.0)
+    assert masks.tolist() == [CENTRE, SIDE_A, SIDE_A, SIDE_B, SIDE_B]

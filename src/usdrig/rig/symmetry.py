@@ -74,7 +74,9 @@ def mirror_twins(centroids: np.ndarray, areas: np.ndarray, diagonal: float) -> n
         return twin
     mirrored = centroids.copy()
     mirrored[:, axis] = 2 * mid - mirrored[:, axis]
-    _d, near = cKDTree(centroids).query(mirrored)
+    near, _ok = _match(
+        cKDTree(centroids), areas, mirrored, tolerances.SYMMETRY_TOLERANCE * diagonal
+    )
     # a twin of a twin is the part itself: pairs only, where both are matched
     pair = ok & ok[near] & (near[near] == np.arange(c))
     twin[pair] = near[pair]
@@ -107,9 +109,7 @@ def _plane(
         for mid in sorted({0.0, weighted, 0.5 * float(lo[axis] + hi[axis])}):
             mirrored = centroids.copy()
             mirrored[:, axis] = 2 * mid - mirrored[:, axis]
-            d, twin = tree.query(mirrored)
-            ratio = areas[twin] / np.maximum(areas, 1e-30)
-            ok = (d <= tol) & (np.abs(ratio - 1.0) < tolerances.SYMMETRY_AREA)
+            _twin, ok = _match(tree, areas, mirrored, tol)
             score = float(areas[ok].sum()) / total
             if score > best[0]:
                 best = (score, axis, (mid, ok))
@@ -118,3 +118,25 @@ def _plane(
         return -1, 0.0, None
     mid, ok = found
     return axis, float(mid), ok
+
+
+def _match(
+    tree: cKDTree, areas: np.ndarray, mirrored: np.ndarray, tol: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each component's match among the components whose centre lies within
+    *tol* of its reflected centre: the one closest in area (nested parts of
+    one joint, a ring in a ball, share a centre, so the nearest centre may be
+    the wrong one), and whether it is a twin (areas within SYMMETRY_AREA)."""
+    d, near = tree.query(mirrored)
+    ok = np.zeros(near.shape[0], bool)
+    for i, cands in enumerate(tree.query_ball_point(mirrored, tol)):
+        if not cands:
+            continue
+        cands = np.asarray(cands)
+        off = np.abs(areas[cands] / max(float(areas[i]), 1e-30) - 1.0)
+        best = int(
+            cands[np.lexsort((np.linalg.norm(tree.data[cands] - mirrored[i], axis=1), off))[0]]
+        )
+        near[i] = best
+        ok[i] = off.min() < tolerances.SYMMETRY_AREA
+    return near, ok
