@@ -128,13 +128,13 @@ def rig_model(model: Model, options: RigOptions | None = None) -> RigResult:
     if opts.symmetry:
         side, axis, mid = sides_and_plane(samples.centroid, samples.area, diagonal)
         twins = mirror_twins(samples.centroid, samples.area, diagonal)
-    # The plain greedy collapse first: where the contact graph cannot cut a
-    # limb from its trunk, they show as one cluster, whose profile the
-    # narrowing reads.
-    high = collapse(inp, opts.high, preset=preset, sides=side)
+    high = None
     if opts.symmetry and opts.narrowing:
         # Where a piece of the trunk narrows into a limb, the two never share a
         # joint: the collapse runs again with them apart (usdrig.rig.narrowing).
+        # The narrowing reads the plain greedy collapse: where the contact
+        # graph cannot cut a limb from its trunk, they show as one cluster.
+        high = collapse(inp, opts.high, preset=preset, sides=side)
         up = 2 if model.scene.up_axis == "Z" else 1
         apart = lateral_limbs(
             high.labels,
@@ -149,7 +149,7 @@ def rig_model(model: Model, options: RigOptions | None = None) -> RigResult:
         )
         if apart is not None and twins is not None:
             apart = mirrored_groups(apart, twins)
-    if apart is not None or (twins is not None and (twins >= 0).any()):
+    if high is None or apart is not None or (twins is not None and (twins >= 0).any()):
         # Again with the limbs apart from their trunk pieces, and with mirror
         # twins collapsing together (usdrig.rig.clustering.collapse's twins).
         high = collapse(inp, opts.high, preset=preset, sides=side, apart=apart, twins=twins)
