@@ -350,3 +350,24 @@ def test_the_trunk_joins_the_tree_first() -> None:
     assert frozenset((0, 3)) in tree_edges(trunk)
     # and each half of the chest hangs from the trunk, not from the other half
     assert frozenset((1, 2)) not in tree_edges(trunk)
+
+
+def test_bridges_match_networkx_on_random_graphs() -> None:
+    import networkx as nx
+
+    from usdrig.rig.clustering import _bridges
+
+    rng = np.random.default_rng(7)
+    for trial in range(200):
+        n = int(rng.integers(1, 40))
+        m = int(rng.integers(0, 2 * n + 1))
+        e = rng.integers(0, n, size=(m, 2))
+        e = np.unique(np.sort(e[e[:, 0] != e[:, 1]], axis=1), axis=0)
+        g = nx.Graph()
+        g.add_nodes_from(range(n))
+        g.add_edges_from(map(tuple, e.tolist()))
+        want = {(min(a, b), max(a, b)) for a, b in nx.bridges(g)}
+        assert _bridges(n, e) == want, trial
+    # a chain longer than the recursion limit
+    chain = np.stack([np.arange(5000), np.arange(1, 5001)], axis=1)
+    assert len(_bridges(5001, chain)) == 5000

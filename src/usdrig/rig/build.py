@@ -23,7 +23,7 @@ from usdrig.rig.contact import ContactGraph, contact_graph
 from usdrig.rig.narrowing import lateral_limbs, mirrored_groups
 from usdrig.rig.rigged import Rig, grounded_joints, hips_pivot
 from usdrig.rig.sampling import Samples, sample_components
-from usdrig.rig.symmetry import CENTRE, mirror_twins, sides_and_plane
+from usdrig.rig.symmetry import CENTRE, sides_twins_and_plane
 from usdrig.rig.tree import build_tree
 
 # The readings of the paper's collapse criteria that usdrig uses; docs/rigging.md
@@ -126,8 +126,7 @@ def rig_model(model: Model, options: RigOptions | None = None) -> RigResult:
     apart = None
     twins = None
     if opts.symmetry:
-        side, axis, mid = sides_and_plane(samples.centroid, samples.area, diagonal)
-        twins = mirror_twins(samples.centroid, samples.area, diagonal)
+        side, twins, axis, mid = sides_twins_and_plane(samples.centroid, samples.area, diagonal)
     high = None
     if opts.symmetry and opts.narrowing:
         # Where a piece of the trunk narrows into a limb, the two never share a

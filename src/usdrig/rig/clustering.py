@@ -38,7 +38,6 @@ import heapq
 import math
 from dataclasses import dataclass, replace
 
-import networkx as nx
 import numpy as np
 
 from usdrig import tolerances
@@ -438,10 +437,48 @@ _SIDE_BITS_A, _SIDE_BITS_B = 2, 4
 
 
 def _bridges(n: int, edges: np.ndarray) -> set[tuple[int, int]]:
-    g = nx.Graph()
-    g.add_nodes_from(range(n))
-    g.add_edges_from(map(tuple, edges.tolist()))
-    return {(min(a, b), max(a, b)) for a, b in nx.bridges(g)}
+    """The bridges (i < j) of the simple graph on n nodes with *edges*.
+
+    Tarjan's low-link, iterative (a chain of thousands of parts would exceed
+    Python's recursion limit): an edge from a node to its DFS child is a
+    bridge iff nothing in the child's subtree reaches above the child.
+    networkx's chain decomposition gave the same sets and took 45 % of the
+    collapse's time on the 853-part lamp.
+    """
+    adj: list[list[int]] = [[] for _ in range(n)]
+    for a, b in edges.tolist():
+        if a != b:
+            adj[a].append(b)
+            adj[b].append(a)
+    order = [-1] * n
+    low = [0] * n
+    out: set[tuple[int, int]] = set()
+    count = 0
+    for root in range(n):
+        if order[root] >= 0:
+            continue
+        order[root] = low[root] = count
+        count += 1
+        # (node, parent, next neighbour index)
+        stack = [(root, -1, 0)]
+        while stack:
+            v, parent, k = stack[-1]
+            if k < len(adj[v]):
+                stack[-1] = (v, parent, k + 1)
+                w = adj[v][k]
+                if order[w] < 0:
+                    order[w] = low[w] = count
+                    count += 1
+                    stack.append((w, v, 0))
+                elif w != parent:
+                    low[v] = min(low[v], order[w])
+                continue
+            stack.pop()
+            if parent >= 0:
+                low[parent] = min(low[parent], low[v])
+                if low[v] > order[parent]:
+                    out.add((min(v, parent), max(v, parent)))
+    return out
 
 
 def collapse(

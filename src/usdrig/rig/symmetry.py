@@ -50,37 +50,39 @@ def sides_and_plane(
     centroids: np.ndarray, areas: np.ndarray, diagonal: float
 ) -> tuple[np.ndarray, int, float]:
     """:func:`sides` and where on its axis the plane lies (0.0 without one)."""
-    c = centroids.shape[0]
-    masks = np.zeros(c, np.int64)
-    axis, mid, ok = _plane(centroids, areas, diagonal)
-    if axis < 0:
-        return masks, -1, 0.0
-    tol = tolerances.SYMMETRY_TOLERANCE * diagonal
-    offset = centroids[:, axis] - mid
-    on_plane = np.abs(offset) <= tol
-    masks[ok & on_plane] = CENTRE
-    masks[ok & ~on_plane & (offset < 0)] = SIDE_A
-    masks[ok & ~on_plane & (offset > 0)] = SIDE_B
+    masks, _twins, axis, mid = sides_twins_and_plane(centroids, areas, diagonal)
     return masks, axis, mid
 
 
 def mirror_twins(centroids: np.ndarray, areas: np.ndarray, diagonal: float) -> np.ndarray:
     """Per component, its mirror twin across the plane :func:`sides` finds: a
     component of the other side (itself for a part on the plane), -1 for none."""
+    return sides_twins_and_plane(centroids, areas, diagonal)[1]
+
+
+def sides_twins_and_plane(
+    centroids: np.ndarray, areas: np.ndarray, diagonal: float
+) -> tuple[np.ndarray, np.ndarray, int, float]:
+    """:func:`sides`, :func:`mirror_twins` and the plane, from one plane search."""
     c = centroids.shape[0]
+    masks = np.zeros(c, np.int64)
     twin = -np.ones(c, np.int64)
     axis, mid, ok = _plane(centroids, areas, diagonal)
     if axis < 0:
-        return twin
+        return masks, twin, -1, 0.0
+    tol = tolerances.SYMMETRY_TOLERANCE * diagonal
+    offset = centroids[:, axis] - mid
+    on_plane = np.abs(offset) <= tol
+    masks[ok & on_plane] = CENTRE
+    masks[ok & ~on_plane & (offset < 0)] = SIDE_A
+    masks[ok & ~on_plane & (offset > 0)] = SIDE_B
     mirrored = centroids.copy()
     mirrored[:, axis] = 2 * mid - mirrored[:, axis]
-    near, _ok = _match(
-        cKDTree(centroids), areas, mirrored, tolerances.SYMMETRY_TOLERANCE * diagonal
-    )
+    near, _ok = _match(cKDTree(centroids), areas, mirrored, tol)
     # a twin of a twin is the part itself: pairs only, where both are matched
     pair = ok & ok[near] & (near[near] == np.arange(c))
     twin[pair] = near[pair]
-    return twin
+    return masks, twin, axis, mid
 
 
 def mirror_plane(centroids: np.ndarray, areas: np.ndarray, diagonal: float) -> tuple[int, float]:
@@ -127,16 +129,20 @@ def _match(
     *tol* of its reflected centre: the one closest in area (nested parts of
     one joint, a ring in a ball, share a centre, so the nearest centre may be
     the wrong one), and whether it is a twin (areas within SYMMETRY_AREA)."""
-    d, near = tree.query(mirrored)
-    ok = np.zeros(near.shape[0], bool)
-    for i, cands in enumerate(tree.query_ball_point(mirrored, tol)):
-        if not cands:
-            continue
-        cands = np.asarray(cands)
-        off = np.abs(areas[cands] / max(float(areas[i]), 1e-30) - 1.0)
-        best = int(
-            cands[np.lexsort((np.linalg.norm(tree.data[cands] - mirrored[i], axis=1), off))[0]]
-        )
-        near[i] = best
-        ok[i] = off.min() < tolerances.SYMMETRY_AREA
-    return near, ok
+    c = mirrored.shape[0]
+    k = min(_CANDIDATES, c)
+    d, near = tree.query(mirrored, k=k, distance_upper_bound=tol)
+    d, near = d.reshape(c, k), near.reshape(c, k)
+    found = np.isfinite(d)
+    idx = np.where(found, near, 0)
+    off = np.where(found, np.abs(areas[idx] / np.maximum(areas, 1e-30)[:, None] - 1.0), np.inf)
+    # closest in area, then nearest (candidates come nearest first)
+    best = np.argmin(off, axis=1)
+    rows = np.arange(c)
+    match = np.where(found[:, 0], idx[rows, best], tree.query(mirrored)[1])
+    return match, off[rows, best] < tolerances.SYMMETRY_AREA
+
+
+# Components whose centres within the tolerance are compared by area: nested
+# parts of one joint share a centre (BrainStem's rings in balls, two or three deep).
+_CANDIDATES = 8
