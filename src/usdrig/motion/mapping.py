@@ -47,6 +47,7 @@ limbs follow their parent (see the rules in :func:`map_skeletons` and
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -98,6 +99,15 @@ class JointMapping:
 
 
 # --- trees ------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Sides:
+    """Sides of the mirror plane (see _sides) and limbs (see _limb_roots)."""
+
+    rig: np.ndarray  # (K,) side of each rig joint
+    motion: np.ndarray  # (J,) side of each clip joint
+    rig_limb: np.ndarray  # (K,) the first joint off the plane of each rig joint's limb, -1
 
 
 def children_lists(parents: np.ndarray) -> list[list[int]]:
@@ -247,69 +257,11 @@ def map_skeletons(
     m_br = branches(motion.parents)
     r_along = [along(rig, b) for b in r_br]
     m_along = [along(motion, b) for b in m_br]
-    best: list[tuple[float, int, list[tuple[int, int]]]] = []
-    ranked: list[list[tuple[float, int]]] = []
-    # Ours: a limb that ends on one side of the mirror plane is the clip's limb
-    # on that side, and one on the plane (a head, a tail, a cockpit) is one on
-    # the plane, whenever the clip has such a limb: the side is structure, the
-    # same in every pose, where positions depend on the pose (George in a T-pose
-    # against the first frame of a dance, its arms down: by cost its left arm
-    # took the clip's head, sides penalty and all). Other limbs stay among the
-    # ranked alternatives, for a person to choose.
-    clip_sides = {float(m_side[int(mb[-1])]) for mb in m_br}
     r_limb = _limb_roots(rig)
-    # Ours: legs carry a body to the ground. A model none of whose limbs reaches
-    # the ground (it stands on its trunk or floats: the flying robot, a turret)
-    # has no legs, so when the clip has limbs that do not reach the ground (arms),
-    # its limbs take those (its eight-part arms, a height and a half wide, had
-    # cost less on the clip's five-joint legs in the kick and the dance).
-    legless = (
-        rig.grounded is not None
-        and motion.grounded is not None
-        and not any(bool(rig.grounded[int(b[-1])]) for b in r_br if r_limb[int(b[-1])] >= 0)
-        and any(not motion.grounded[int(b[-1])] and m_side[int(b[-1])] != 0 for b in m_br)
+    sides = _Sides(r_side, m_side, r_limb)
+    best, ranked = _branch_choices(
+        rig, motion, base, a1, a2, r_br, m_br, r_along, m_along, sides, forced, m_index
     )
-    for i, rb in enumerate(r_br):
-        choice = (np.inf, -1, [])
-        costs: list[tuple[float, int]] = []
-        want = forced.get(rig.names[int(rb[-1])])
-        side = _branch_side(rb, r_side, r_limb)
-        strict = rig.tips is not None and motion.tips is not None and side in clip_sides
-        for j, mb in enumerate(m_br):
-            c = base[np.ix_(rb, mb)] + a2 * np.abs(r_along[i][:, None] - m_along[j][None, :])
-            if len(rb) <= len(mb):
-                q, pairs = match_branch(c)
-                pairs = [(int(rb[s]), int(mb[t])) for s, t in pairs]
-            else:
-                q, pairs = match_branch(c.T)
-                pairs = [(int(rb[t]), int(mb[s])) for s, t in pairs]
-            if rig.tips is not None and motion.tips is not None:
-                # Ours: where the limbs end (a foot on the ground, a hand at the side).
-                q += a1 * float(np.linalg.norm(rig.tips[rb[-1]] - motion.tips[mb[-1]]))
-                # Ours: a whole height of distance for pairing a limb that ends on
-                # one side with one that ends on the other side or on the mirror
-                # plane (a head, a tail, a mech's cockpit); in a walking pose the
-                # feet may cross in depth, so distance alone can pair a right foot
-                # with a left one.
-                if r_side[rb[-1]] != m_side[mb[-1]]:
-                    q += a1 * tolerances.MAPPING_SIDE_PENALTY
-            if rig.grounded is not None and motion.grounded is not None:
-                # Ours: a leg carries the body to the ground, an arm does not,
-                # whatever their heights (a toy's arms hang where a knee would be).
-                if bool(rig.grounded[rb[-1]]) != bool(motion.grounded[mb[-1]]):
-                    q += a1 * tolerances.MAPPING_GROUND_PENALTY
-            costs.append((q, j))
-            if want is not None:
-                if m_index.get(want) == int(mb[-1]):
-                    choice = (q, j, pairs)
-            elif (
-                q < choice[0] - 1e-12
-                and (not strict or m_side[int(mb[-1])] == side)
-                and not (legless and bool(motion.grounded[int(mb[-1])]))
-            ):
-                choice = (q, j, pairs)
-        best.append(choice)
-        ranked.append(sorted(costs))
 
     # Reduction: one mapping per low-resolution branch (limb). Every low branch
     # holds the low root, so a rig branch's limb is the low branch it shares the
@@ -448,79 +400,9 @@ def map_skeletons(
     # the paper's sharing stands.
     minor_pieces: list[int] = []  # branches that move with a larger limb's clip limb
     if grounds_known:
-        claimed: set[int] = set()
-        # and the other way round: one clip limb per rig limb. A rig limb (the
-        # subtree of its first joint off the plane) is one limb, so once one of
-        # its branches has a clip limb, another that chose another clip limb
-        # follows its parent (the Kenney mini's leg has a side part at its knee
-        # that, in a frame of the dance, took the clip's hand from the arm).
-        # Before both, as in a group above: a rig limb with less than
-        # MAPPING_MINOR_LIMB of the surface of the largest rig limb that chose
-        # the same clip limb is not that limb. When it leaves the trunk no
-        # higher than the larger one, it is a piece of it: it neither claims the
-        # clip limb nor gives way, but moves with it when the larger one has it
-        # (RobotExpressive's shoulder balls and upper arms, a sixth of its
-        # forearms, leave the trunk lower and had taken the clip's arms, the
-        # forearms then T-posed; then the forearms had them and the upper arms
-        # stood still). Higher up it is on the head, above where a clip's limbs
-        # leave the trunk (the KayKit Knight's eyes, on the arms' side), and
-        # follows its parent, as does a piece whose larger limb has none.
-        subtree = rig.share.astype(np.float64).copy()
-        for j in range(rig.n - 1, 0, -1):
-            subtree[rig.parents[j]] += subtree[j]
-        largest: dict[int, float] = {}
-        largest_at: dict[int, float] = {}  # where the largest leaves the trunk
-        for i in np.flatnonzero(kept).tolist():
-            limb, own = int(m_limb[int(m_br[best[i][1]][-1])]), int(r_limb[int(r_br[i][-1])])
-            if limb >= 0 and own >= 0 and float(subtree[own]) > largest.get(limb, 0.0):
-                largest[limb], largest_at[limb] = float(subtree[own]), attach_y(i)
-        took: dict[int, int] = {}
-        pieces: list[tuple[int, int]] = []  # (branch, clip limb) of the minor limbs
-
-        def walking(i: int) -> bool:
-            leaf, m_leaf = int(r_br[i][-1]), int(m_br[best[i][1]][-1])
-            return (
-                bool(rig.grounded[leaf])
-                and bool(motion.grounded[m_leaf])
-                and r_side[leaf] == m_side[m_leaf]
-            )
-
-        # Walking legs choose first: a rig limb that carries the body to the
-        # ground on its side is that leg, whatever its side parts chose
-        # (BrainStem's thigh shells, branches of its leg, had taken the clip's
-        # hand for the whole leg); then by fit.
-        for i in sorted(np.flatnonzero(kept).tolist(), key=lambda i: (not walking(i), rank(i))):
-            leaf, m_leaf = int(r_br[i][-1]), int(m_br[best[i][1]][-1])
-            limb = int(m_limb[m_leaf])
-            if limb < 0:
-                continue
-            walks = walking(i)
-            own = int(r_limb[leaf])
-            minor = (
-                own >= 0
-                and not walks
-                and subtree[own] < tolerances.MAPPING_MINOR_LIMB * largest.get(limb, 0.0)
-            )
-            if minor and attach_y(i) <= largest_at[limb]:
-                pieces.append((i, limb))
-                continue
-            if minor:
-                kept[i] = False
-                trunk_only.append(i)
-                continue
-            if (limb in claimed and not walks) or (own >= 0 and took.get(own, limb) != limb):
-                kept[i] = False
-                trunk_only.append(i)
-                continue
-            claimed.add(limb)
-            if own >= 0:
-                took[own] = limb
-        for i, limb in pieces:
-            if limb not in claimed:
-                kept[i] = False
-                trunk_only.append(i)
-            else:
-                minor_pieces.append(i)
+        minor_pieces = _one_rig_limb_per_clip_limb(
+            rig, motion, r_br, m_br, sides, m_limb, best, kept, trunk_only, rank, attach_y
+        )
 
     # Ours: a limb leaves the trunk at its first joint, in the rig as in the
     # clip, so a rig limb's first joint takes one of the clip limb's first two
@@ -596,6 +478,184 @@ def map_skeletons(
     )
     origin = tuple("auto" if s >= 0 else "" for s in source.tolist())
     return JointMapping(rig.names, motion.names, source, origin, records)
+
+
+def _branch_choices(
+    rig: MapTree,
+    motion: MapTree,
+    base: np.ndarray,
+    a1: float,
+    a2: float,
+    r_br: list[np.ndarray],
+    m_br: list[np.ndarray],
+    r_along: list[np.ndarray],
+    m_along: list[np.ndarray],
+    sides: _Sides,
+    forced: dict[str, str],
+    m_index: dict[str, int],
+) -> tuple[list[tuple[float, int, list[tuple[int, int]]]], list[list[tuple[float, int]]]]:
+    """Per rig branch, the clip branch it chooses (cost Q, index, node pairs),
+    and every clip branch's cost for it, cheapest first (method 5's branch
+    matching, with our structural terms)."""
+    r_side, m_side, r_limb = sides.rig, sides.motion, sides.rig_limb
+    best: list[tuple[float, int, list[tuple[int, int]]]] = []
+    ranked: list[list[tuple[float, int]]] = []
+    # Ours: a limb that ends on one side of the mirror plane is the clip's limb
+    # on that side, and one on the plane (a head, a tail, a cockpit) is one on
+    # the plane, whenever the clip has such a limb: the side is structure, the
+    # same in every pose, where positions depend on the pose (George in a T-pose
+    # against the first frame of a dance, its arms down: by cost its left arm
+    # took the clip's head, sides penalty and all). Other limbs stay among the
+    # ranked alternatives, for a person to choose.
+    clip_sides = {float(m_side[int(mb[-1])]) for mb in m_br}
+    # Ours: legs carry a body to the ground. A model none of whose limbs reaches
+    # the ground (it stands on its trunk or floats: the flying robot, a turret)
+    # has no legs, so when the clip has limbs that do not reach the ground (arms),
+    # its limbs take those (its eight-part arms, a height and a half wide, had
+    # cost less on the clip's five-joint legs in the kick and the dance).
+    legless = (
+        rig.grounded is not None
+        and motion.grounded is not None
+        and not any(bool(rig.grounded[int(b[-1])]) for b in r_br if r_limb[int(b[-1])] >= 0)
+        and any(not motion.grounded[int(b[-1])] and m_side[int(b[-1])] != 0 for b in m_br)
+    )
+    for i, rb in enumerate(r_br):
+        choice = (np.inf, -1, [])
+        costs: list[tuple[float, int]] = []
+        want = forced.get(rig.names[int(rb[-1])])
+        side = _branch_side(rb, r_side, r_limb)
+        strict = rig.tips is not None and motion.tips is not None and side in clip_sides
+        for j, mb in enumerate(m_br):
+            c = base[np.ix_(rb, mb)] + a2 * np.abs(r_along[i][:, None] - m_along[j][None, :])
+            if len(rb) <= len(mb):
+                q, pairs = match_branch(c)
+                pairs = [(int(rb[s]), int(mb[t])) for s, t in pairs]
+            else:
+                q, pairs = match_branch(c.T)
+                pairs = [(int(rb[t]), int(mb[s])) for s, t in pairs]
+            if rig.tips is not None and motion.tips is not None:
+                # Ours: where the limbs end (a foot on the ground, a hand at the side).
+                q += a1 * float(np.linalg.norm(rig.tips[rb[-1]] - motion.tips[mb[-1]]))
+                # Ours: a whole height of distance for pairing a limb that ends on
+                # one side with one that ends on the other side or on the mirror
+                # plane (a head, a tail, a mech's cockpit); in a walking pose the
+                # feet may cross in depth, so distance alone can pair a right foot
+                # with a left one.
+                if r_side[rb[-1]] != m_side[mb[-1]]:
+                    q += a1 * tolerances.MAPPING_SIDE_PENALTY
+            if rig.grounded is not None and motion.grounded is not None:
+                # Ours: a leg carries the body to the ground, an arm does not,
+                # whatever their heights (a toy's arms hang where a knee would be).
+                if bool(rig.grounded[rb[-1]]) != bool(motion.grounded[mb[-1]]):
+                    q += a1 * tolerances.MAPPING_GROUND_PENALTY
+            costs.append((q, j))
+            if want is not None:
+                if m_index.get(want) == int(mb[-1]):
+                    choice = (q, j, pairs)
+            elif (
+                q < choice[0] - 1e-12
+                and (not strict or m_side[int(mb[-1])] == side)
+                and not (legless and bool(motion.grounded[int(mb[-1])]))
+            ):
+                choice = (q, j, pairs)
+        best.append(choice)
+        ranked.append(sorted(costs))
+
+    return best, ranked
+
+
+def _one_rig_limb_per_clip_limb(
+    rig: MapTree,
+    motion: MapTree,
+    r_br: list[np.ndarray],
+    m_br: list[np.ndarray],
+    sides: _Sides,
+    m_limb: np.ndarray,
+    best: list[tuple[float, int, list[tuple[int, int]]]],
+    kept: np.ndarray,
+    trunk_only: list[int],
+    rank: Callable[[int], tuple[float, int]],
+    attach_y: Callable[[int], float],
+) -> list[int]:
+    """One rig limb per clip limb and one clip limb per rig limb (see
+    map_skeletons); the branches that give way leave *kept* for *trunk_only*.
+    Returns the minor limbs that move as pieces of a larger one."""
+    r_side, m_side, r_limb = sides.rig, sides.motion, sides.rig_limb
+    minor_pieces: list[int] = []
+    claimed: set[int] = set()
+    # One clip limb per rig limb, too. A rig limb (the
+    # subtree of its first joint off the plane) is one limb, so once one of
+    # its branches has a clip limb, another that chose another clip limb
+    # follows its parent (the Kenney mini's leg has a side part at its knee
+    # that, in a frame of the dance, took the clip's hand from the arm).
+    # Before both, as in a group above: a rig limb with less than
+    # MAPPING_MINOR_LIMB of the surface of the largest rig limb that chose
+    # the same clip limb is not that limb. When it leaves the trunk no
+    # higher than the larger one, it is a piece of it: it neither claims the
+    # clip limb nor gives way, but moves with it when the larger one has it
+    # (RobotExpressive's shoulder balls and upper arms, a sixth of its
+    # forearms, leave the trunk lower and had taken the clip's arms, the
+    # forearms then T-posed; then the forearms had them and the upper arms
+    # stood still). Higher up it is on the head, above where a clip's limbs
+    # leave the trunk (the KayKit Knight's eyes, on the arms' side), and
+    # follows its parent, as does a piece whose larger limb has none.
+    subtree = rig.share.astype(np.float64).copy()
+    for j in range(rig.n - 1, 0, -1):
+        subtree[rig.parents[j]] += subtree[j]
+    largest: dict[int, float] = {}
+    largest_at: dict[int, float] = {}  # where the largest leaves the trunk
+    for i in np.flatnonzero(kept).tolist():
+        limb, own = int(m_limb[int(m_br[best[i][1]][-1])]), int(r_limb[int(r_br[i][-1])])
+        if limb >= 0 and own >= 0 and float(subtree[own]) > largest.get(limb, 0.0):
+            largest[limb], largest_at[limb] = float(subtree[own]), attach_y(i)
+    took: dict[int, int] = {}
+    pieces: list[tuple[int, int]] = []  # (branch, clip limb) of the minor limbs
+
+    def walking(i: int) -> bool:
+        leaf, m_leaf = int(r_br[i][-1]), int(m_br[best[i][1]][-1])
+        return (
+            bool(rig.grounded[leaf])
+            and bool(motion.grounded[m_leaf])
+            and r_side[leaf] == m_side[m_leaf]
+        )
+
+    # Walking legs choose first: a rig limb that carries the body to the
+    # ground on its side is that leg, whatever its side parts chose
+    # (BrainStem's thigh shells, branches of its leg, had taken the clip's
+    # hand for the whole leg); then by fit.
+    for i in sorted(np.flatnonzero(kept).tolist(), key=lambda i: (not walking(i), rank(i))):
+        leaf, m_leaf = int(r_br[i][-1]), int(m_br[best[i][1]][-1])
+        limb = int(m_limb[m_leaf])
+        if limb < 0:
+            continue
+        walks = walking(i)
+        own = int(r_limb[leaf])
+        minor = (
+            own >= 0
+            and not walks
+            and subtree[own] < tolerances.MAPPING_MINOR_LIMB * largest.get(limb, 0.0)
+        )
+        if minor and attach_y(i) <= largest_at[limb]:
+            pieces.append((i, limb))
+            continue
+        if minor:
+            kept[i] = False
+            trunk_only.append(i)
+            continue
+        if (limb in claimed and not walks) or (own >= 0 and took.get(own, limb) != limb):
+            kept[i] = False
+            trunk_only.append(i)
+            continue
+        claimed.add(limb)
+        if own >= 0:
+            took[own] = limb
+    for i, limb in pieces:
+        if limb not in claimed:
+            kept[i] = False
+            trunk_only.append(i)
+        else:
+            minor_pieces.append(i)
+    return minor_pieces
 
 
 def _anchor_limb(
