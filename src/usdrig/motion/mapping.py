@@ -413,34 +413,21 @@ def map_skeletons(
     # Knight's arms had taken the clip's lower back); the joints below it are
     # matched again below that joint (_anchor_limb).
     if grounds_known:
-        anchored: dict[int, tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None]] = {}
-        for i in np.flatnonzero(kept).tolist():
-            if best[i][1] >= 0:
-                mb = m_br[best[i][1]]
-                trellis = base[np.ix_(r_br[i], mb)] + a2 * np.abs(
-                    r_along[i][:, None] - m_along[best[i][1]][None, :]
-                )
-                leg = bool(rig.grounded[int(r_br[i][-1])]) and bool(motion.grounded[int(mb[-1])])
-                bones = (rig.positions, motion.positions) if leg else None
-                anchored[i] = (trellis, bones)
-                best[i] = _anchor_limb(best[i], r_br[i], mb, r_limb, m_limb, trellis, bones)
-        # Mirror twins leave the trunk at the same joint of their clip limbs: a
-        # rig limb and its twin (first joints mirrored across the plane) take
-        # the clip limbs' first or second joints alike, whichever the two cost
-        # less at (RobotExpressive's legs in the dance: the left one from the
-        # clip's knee, the right one from its thigh).
-        best = _twin_anchors(rig, motion, r_br, m_br, r_limb, m_limb, best, anchored)
-        # A piece of a limb turns with the clip limb's first joint, as a whole:
-        # the larger limb takes the joints below (RobotExpressive's upper arm,
-        # below its shoulder ball, had pointed along the clip's fingers); the
-        # trunk above it stays the clip's trunk.
-        for i in minor_pieces:
-            rb = r_br[i].tolist()
-            first = int(r_limb[rb[-1]])
-            above = set(rb[: rb.index(first)])
-            cost, mb_i, pairs = best[i]
-            keep = [(r, m) for r, m in pairs if r == first or (r in above and m_limb[m] < 0)]
-            best[i] = (cost, mb_i, keep)
+        best = _anchor_limbs(
+            rig,
+            motion,
+            base,
+            a2,
+            r_br,
+            m_br,
+            r_along,
+            m_along,
+            m_limb,
+            sides,
+            best,
+            kept,
+            minor_pieces,
+        )
 
     # A person's choice stands: forced branches are kept, and assigned first.
     is_forced = [rig.names[int(rb[-1])] in forced and best[i][1] >= 0 for i, rb in enumerate(r_br)]
@@ -656,6 +643,57 @@ def _one_rig_limb_per_clip_limb(
         else:
             minor_pieces.append(i)
     return minor_pieces
+
+
+def _anchor_limbs(
+    rig: MapTree,
+    motion: MapTree,
+    base: np.ndarray,
+    a2: float,
+    r_br: list[np.ndarray],
+    m_br: list[np.ndarray],
+    r_along: list[np.ndarray],
+    m_along: list[np.ndarray],
+    m_limb: np.ndarray,
+    sides: _Sides,
+    best: list[tuple[float, int, list[tuple[int, int]]]],
+    kept: np.ndarray,
+    minor_pieces: list[int],
+) -> list[tuple[float, int, list[tuple[int, int]]]]:
+    """*best* with every kept limb anchored on its clip limb's first or second
+    joint (see map_skeletons and _anchor_limb), mirror twins alike, and the
+    minor pieces keeping only their first joint and the trunk above it."""
+    r_limb = sides.rig_limb
+    best = list(best)
+    anchored: dict[int, tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None]] = {}
+    for i in np.flatnonzero(kept).tolist():
+        if best[i][1] >= 0:
+            mb = m_br[best[i][1]]
+            trellis = base[np.ix_(r_br[i], mb)] + a2 * np.abs(
+                r_along[i][:, None] - m_along[best[i][1]][None, :]
+            )
+            leg = bool(rig.grounded[int(r_br[i][-1])]) and bool(motion.grounded[int(mb[-1])])
+            bones = (rig.positions, motion.positions) if leg else None
+            anchored[i] = (trellis, bones)
+            best[i] = _anchor_limb(best[i], r_br[i], mb, r_limb, m_limb, trellis, bones)
+    # Mirror twins leave the trunk at the same joint of their clip limbs: a
+    # rig limb and its twin (first joints mirrored across the plane) take
+    # the clip limbs' first or second joints alike, whichever the two cost
+    # less at (RobotExpressive's legs in the dance: the left one from the
+    # clip's knee, the right one from its thigh).
+    best = _twin_anchors(rig, motion, r_br, m_br, r_limb, m_limb, best, anchored)
+    # A piece of a limb turns with the clip limb's first joint, as a whole:
+    # the larger limb takes the joints below (RobotExpressive's upper arm,
+    # below its shoulder ball, had pointed along the clip's fingers); the
+    # trunk above it stays the clip's trunk.
+    for i in minor_pieces:
+        rb = r_br[i].tolist()
+        first = int(r_limb[rb[-1]])
+        above = set(rb[: rb.index(first)])
+        cost, mb_i, pairs = best[i]
+        keep = [(r, m) for r, m in pairs if r == first or (r in above and m_limb[m] < 0)]
+        best[i] = (cost, mb_i, keep)
+    return best
 
 
 def _anchor_limb(
