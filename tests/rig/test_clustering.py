@@ -371,3 +371,67 @@ def test_bridges_match_networkx_on_random_graphs() -> None:
     # a chain longer than the recursion limit
     chain = np.stack([np.arange(5000), np.arange(1, 5001)], axis=1)
     assert len(_bridges(5001, chain)) == 5000
+
+
+def _mirrored_graph(rng: np.random.Generator, half: int, centre: int, noise: float):
+    """A random contact graph mirrored across x = 0: *centre* nodes on the
+    plane, *half* nodes on each side, contacts and areas of twins differing by
+    up to *noise* (relative), their centres by a hundredth of a unit."""
+    n = centre + 2 * half
+    left = np.arange(centre, centre + half)
+    twin = np.arange(n)
+    twin[left], twin[left + half] = left + half, left
+    pos = np.zeros((n, 3))
+    pos[:centre] = np.c_[np.zeros(centre), rng.uniform(0, 4, (centre, 2))]
+    pos[left] = np.c_[rng.uniform(0.5, 3, half), rng.uniform(0, 4, (half, 2))]
+    pos[left + half] = pos[left] * [-1, 1, 1] + rng.normal(0, 0.01, (half, 3))
+    area = np.empty(n)
+    area[:centre] = rng.uniform(1, 20, centre)
+    area[left] = rng.uniform(0.1, 5, half)
+    area[left + half] = area[left] * (1 + rng.uniform(-noise, noise, half))
+    edges, touch = set(), {}
+    for a in range(n):
+        for b in range(a + 1, n):
+            if twin[a] == b or (a, b) in edges:
+                continue
+            if rng.random() < 3.0 / n:
+                ta, tb = sorted((int(twin[a]), int(twin[b])))
+                f = rng.uniform(0.01, 0.9, 2)
+                for u, v, fu, fv in ((a, b, f[0], f[1]), (ta, tb, f[0], f[1])):
+                    if (u, v) in edges:
+                        continue
+                    edges.add((u, v))
+                    jitter = 1 + rng.uniform(-noise, noise, 2)
+                    touch[(u, v)] = (100 * fu * jitter[0], 100 * fv * jitter[1])
+    e = sorted(edges)
+    side = np.zeros(n, np.int64)
+    side[:centre], side[left], side[left + half] = 1, 2, 4
+    inp = ClusterInput(
+        centres=pos,
+        areas=area,
+        samples=np.full(n, 100),
+        edges=np.asarray(e, np.int64).reshape(-1, 2),
+        touch=np.asarray([touch[k] for k in e], float).reshape(-1, 2),
+        diagonal=float(np.linalg.norm(np.ptp(pos, axis=0))) or 1.0,
+    )
+    return inp, side, twin
+
+
+def test_clusters_of_a_mirrored_graph_mirror_whatever_the_noise() -> None:
+    """Property (random mirrored graphs, 300 of them): with twins given, the
+    collapse under the high-resolution criteria gives every pair of nodes the
+    same fate as their twins (together or apart), whatever the noise between
+    twins' contacts, areas and centres."""
+    from usdrig.rig.build import HIGH_RESOLUTION
+
+    rng = np.random.default_rng(2026)
+    checked = 0
+    for trial in range(300):
+        inp, side, twin = _mirrored_graph(
+            rng, int(rng.integers(2, 12)), int(rng.integers(1, 4)), 0.1
+        )
+        labels = collapse(inp, HIGH_RESOLUTION, sides=side, twins=twin).labels
+        same = labels[:, None] == labels[None, :]
+        assert np.array_equal(same, same[np.ix_(twin, twin)]), trial
+        checked += int((~same).sum() > 0 and same.sum() > len(labels))
+    assert checked > 100  # most graphs both merge and keep apart
