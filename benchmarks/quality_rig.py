@@ -4,8 +4,9 @@ For every multi-part model of the shared manifest that has a ``gt/`` file,
 runs ``usdrig rig`` (in-process), then ``../shared/tools/rigeval.py OUT --gt GT
 --json`` (a separate process: it reads only the stage), and prints a Markdown
 table: model, parts, rig joints, cut recall, cut precision, ARI, joint error
-both ways (% of model height), rig joints that move no geometry, structure
-problems.
+both ways (% of model height), rig joints that move no geometry, twin pairs
+of parts whose joints do not mirror (``usdrig.rig.symmetry.twin_asymmetry``),
+structure problems.
 
 Run: ``python benchmarks/quality_rig.py [--data DIR] [--out DIR] [--json FILE]``.
 """
@@ -23,6 +24,7 @@ import numpy as np
 from benchdata import default_data_dir
 
 from usdrig.api import Options, rig
+from usdrig.rig.symmetry import mirror_twins, twin_asymmetry
 
 # The 17 characters of ../shared/data (the targets apply to them); the other
 # multi-part models are objects (a tank, a camera, a lamp, a car, an engine).
@@ -87,6 +89,9 @@ def measure(model: Path, gt: Path, out_dir: Path, rigeval: Path, components: str
     lo, hi = res.rig.model.scene.bbox
     height = float(hi[1] - lo[1]) or 1.0
     near = np.linalg.norm(pos[:, None] - res.rig.joint_positions[None], axis=2).min(axis=1)
+    samples = res.details.samples
+    twins = mirror_twins(samples.centroid, samples.area, float(np.linalg.norm(hi - lo)))
+    pairs, differ = twin_asymmetry(res.rig.component_joint, twins)
     return {
         "model": model.name,
         "components": components,
@@ -101,6 +106,8 @@ def measure(model: Path, gt: Path, out_dir: Path, rigeval: Path, components: str
         "moving_artist_joints": int(pos.shape[0]),
         "joint_err_moving_pct": round(100 * float(near.mean()) / height, 2),
         "idle_joints": counts.get("skeleton_joints", 0) - counts.get("joints_moving_parts", 0),
+        "twin_pairs": pairs,
+        "twin_pairs_differing": differ,
         "structure": rep.get("structure", []),
         "character": model.name in CHARACTERS,
     }
@@ -125,17 +132,18 @@ def main() -> int:
     head = (
         "| model | parts | rig joints | artist joints | cut recall | cut precision | ARI "
         "| joint err artist->rig % | joint err rig->artist % | moving artist joints "
-        "| joint err moving->rig % | idle joints |"
+        "| joint err moving->rig % | idle joints | twin pairs not mirrored |"
     )
     print(head)
-    print("|" + " --- |" * 12)
+    print("|" + " --- |" * 13)
     for r in rows:
         star = " *" if r["character"] else ""
         print(
             f"| {r['model']}{star} | {r['parts']} | {r['rig_joints']} | {r['gt_joints']} "
             f"| {r['cut_recall']} | {r['cut_precision']} | {r['ari']} "
             f"| {r['joint_err_gt_to_rig_pct']} | {r['joint_err_rig_to_gt_pct']} "
-            f"| {r['moving_artist_joints']} | {r['joint_err_moving_pct']} | {r['idle_joints']} |"
+            f"| {r['moving_artist_joints']} | {r['joint_err_moving_pct']} | {r['idle_joints']} "
+            f"| {r['twin_pairs_differing']} / {r['twin_pairs']} |"
         )
     bad = [r for r in rows if r["structure"]]
     for r in bad:

@@ -325,20 +325,14 @@ def test_mirror_twins_get_mirrored_joints(shared_data: Path, model: str) -> None
     the flying robot had 6, 4 and 9 twin pairs without: greedy collapse order
     and the sampling of twin contacts had decided each side on its own).
     Left out: BrainStem, whose chest halves are split from its arms by two
-    narrowings that do not mirror exactly (16 of 146 pairs differ), and
+    narrowings that do not mirror exactly (1 of 146 pairs differs), and
     Medieval, whose left shoulder pad shares a joint with the ponytail, a part
     without a twin."""
-    from usdrig.rig.symmetry import mirror_twins
+    from usdrig.rig.symmetry import mirror_twins, twin_asymmetry
 
     res = rig_model(split(load_scene(shared_data / "meshes" / model)))
     lo, hi = res.rig.model.scene.bbox
     twins = mirror_twins(res.samples.centroid, res.samples.area, float(np.linalg.norm(hi - lo)))
-    cj = res.rig.component_joint
-    pairs = 0
-    for a in np.flatnonzero(twins > np.arange(twins.size)).tolist():
-        b = int(twins[a])
-        mates_a = {int(twins[c]) for c in np.flatnonzero(cj == cj[a]) if twins[c] >= 0}
-        mates_b = {int(c) for c in np.flatnonzero(cj == cj[b]) if twins[c] >= 0}
-        assert mates_a == mates_b, (res.rig.joint_names[cj[a]], res.rig.joint_names[cj[b]])
-        pairs += 1
+    pairs, differ = twin_asymmetry(res.rig.component_joint, twins)
+    assert differ == 0, (pairs, differ)
     assert pairs >= 3

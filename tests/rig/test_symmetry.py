@@ -157,3 +157,13 @@ def test_a_twin_is_the_part_of_like_area_among_parts_sharing_a_centre() -> None:
     assert mirror_twins(c, a, diagonal=3.0).tolist() == [0, 3, 4, 1, 2]
     masks, _axis = sides(c, a, diagonal=3.0)
     assert masks.tolist() == [CENTRE, SIDE_A, SIDE_A, SIDE_B, SIDE_B]
+
+
+def test_twin_asymmetry_counts_pairs_whose_joints_do_not_mirror() -> None:
+    from usdrig.rig.symmetry import twin_asymmetry
+
+    # 0 centre; 1, 2 left; 3, 4 their twins on the right; 5 without a twin
+    twins = np.array([0, 3, 4, 1, 2, -1])
+    assert twin_asymmetry(np.array([0, 1, 1, 2, 2, 1]), twins) == (2, 0)
+    # the right side splits what the left keeps together: both pairs differ
+    assert twin_asymmetry(np.array([0, 1, 1, 2, 3, 1]), twins) == (2, 2)

@@ -85,6 +85,25 @@ def sides_twins_and_plane(
     return masks, twin, axis, mid
 
 
+def twin_asymmetry(component_joint: np.ndarray, twins: np.ndarray) -> tuple[int, int]:
+    """Twin pairs of parts, and how many of them do not have mirrored joints.
+
+    A pair (a, b) of mirror twins has mirrored joints when the twins of the
+    parts sharing a's joint are the parts sharing b's (parts without a twin
+    left out): mirror twins are then limbs with the same joint structure.
+    """
+    cj = np.asarray(component_joint)
+    has = twins >= 0
+    pairs = differ = 0
+    for a in np.flatnonzero(twins > np.arange(twins.size)).tolist():
+        b = int(twins[a])
+        mates_a = set(twins[(cj == cj[a]) & has].tolist())
+        mates_b = set(np.flatnonzero((cj == cj[b]) & has).tolist())
+        pairs += 1
+        differ += mates_a != mates_b
+    return pairs, differ
+
+
 def mirror_plane(centroids: np.ndarray, areas: np.ndarray, diagonal: float) -> tuple[int, float]:
     """The mirror plane :func:`sides` finds: its axis (-1 if none) and where on it."""
     axis, mid, _ok = _plane(centroids, areas, diagonal)
