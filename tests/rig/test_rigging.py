@@ -285,30 +285,27 @@ def test_contact_graph_is_connected_after_repair(shared_data: Path, name: str, r
 # -- the head's parts ---------------------------------------------------------------------
 
 
-def test_the_soldiers_helmet_and_hair_are_one_joint_with_its_head(shared_data: Path) -> None:
-    """The Quaternius Soldier's helmet plates and locks of hair sit on its head
-    (a part of the mirror plane) and touch each other: every part above 85 % of
-    its height shares the head's joint, as its artist rigged it (they had made
-    four joints)."""
-    path = shared_data / "meshes" / "quaternius-modular-women" / "Soldier.glb"
-    res = rig_model(split(load_scene(path)))
-    lo, hi = res.rig.model.scene.bbox
-    y = (res.samples.centroid[:, 1] - lo[1]) / (hi[1] - lo[1])
-    top = np.flatnonzero(y > 0.85)
-    assert top.size >= 20
-    assert len(set(res.rig.component_joint[top].tolist())) == 1
+# (model, height above which every part is the head's, at least that many parts):
+# the Quaternius Soldier's helmet plates and locks of hair sit on its head (a
+# part of the mirror plane) and touch each other (they had made four joints);
+# Kenney mini female-b's buns and side locks sit on its head, and a band across
+# the head touches only them (they had made five joints). Their artists rig one
+# head joint.
+HEADS = (
+    ("quaternius-modular-women/Soldier.glb", 0.85, 20),
+    ("kenney-mini/character-female-b.glb", 0.5, 8),
+)
 
 
-def test_kenney_female_bs_hair_and_band_are_one_joint_with_its_head(shared_data: Path) -> None:
-    """Kenney mini female-b's buns and side locks sit on its head, and a band
-    across the head touches only them: all of them share the head's joint
-    (they had made five joints; the artist rig has one head joint)."""
-    path = shared_data / "meshes" / "kenney-mini" / "character-female-b.glb"
-    res = rig_model(split(load_scene(path)))
+@pytest.mark.parametrize("model, above, parts", HEADS, ids=[h[0].split("/")[1] for h in HEADS])
+def test_hair_and_helmets_are_one_joint_with_the_head(
+    shared_data: Path, model: str, above: float, parts: int
+) -> None:
+    res = rig_model(split(load_scene(shared_data / "meshes" / model)))
     lo, hi = res.rig.model.scene.bbox
     y = (res.samples.centroid[:, 1] - lo[1]) / (hi[1] - lo[1])
-    head = np.flatnonzero(y > 0.5)
-    assert head.size >= 8
+    head = np.flatnonzero(y > above)
+    assert head.size >= parts
     assert len(set(res.rig.component_joint[head].tolist())) == 1
 
 

@@ -204,9 +204,13 @@ class _State:
         length = math.dist(pi, pj)
         return w1 * shape + w2 * length * (self.sum_lengths(i) + self.sum_lengths(j))
 
-    def collapsible(self, i: int, j: int, crit: Criteria) -> bool:
+    def _apart(self, i: int, j: int) -> bool:
+        """Would joining i and j put both sides of an apart group in one node?"""
         ai, aj = self.apart[i], self.apart[j]
-        if ai and aj and any(ai[g] | aj.get(g, 0) == 3 for g in ai):
+        return bool(ai and aj and any(ai[g] | aj.get(g, 0) == 3 for g in ai))
+
+    def collapsible(self, i: int, j: int, crit: Criteria) -> bool:
+        if self._apart(i, j):
             return False
         di, dj = len(self.nbr[i]), len(self.nbr[j])
         mask = self.side[i] | self.side[j]
@@ -279,8 +283,8 @@ class _State:
         it is now part of); a node with a member without a twin has none. The
         criteria were met by the first pair, and its mirror image is the same
         decision (the contact fractions of twins differ by their sampling), so
-        only what keeps the structure is checked: the two are adjacent, apart
-        groups stay apart and no node holds both sides.
+        only what keeps the structure is checked: here that the two are
+        adjacent, and by :meth:`mirror_allowed` once the first pair has merged.
         """
         ends = []
         for members in (first, second):
@@ -302,8 +306,7 @@ class _State:
 
     def mirror_allowed(self, i: int, j: int) -> bool:
         """Apart groups stay apart and no node holds both sides."""
-        ai, aj = self.apart[i], self.apart[j]
-        if ai and aj and any(ai[g] | aj.get(g, 0) == 3 for g in ai):
+        if self._apart(i, j):
             return False
         mask = self.side[i] | self.side[j]
         return (mask & (_SIDE_BITS_A | _SIDE_BITS_B)) != (_SIDE_BITS_A | _SIDE_BITS_B)
@@ -320,12 +323,18 @@ class _State:
             a = int(self.parent[a])
         return a
 
+    def _sided_on_plane(self, part: int, host: int) -> bool:
+        """*part* is on one side of the mirror plane and *host* on the plane only."""
+        return (
+            self.side[part] in (_SIDE_BITS_A, _SIDE_BITS_B)
+            and bool(self.side[host] & _CENTRE_ONLY)
+            and not self.side[host] & (_SIDE_BITS_A | _SIDE_BITS_B)
+        )
+
     def _mirrored_satellite_on_plane(self, sat: int, host: int) -> bool:
         return (
             self.size[sat] == 1
-            and self.side[sat] in (_SIDE_BITS_A, _SIDE_BITS_B)
-            and bool(self.side[host] & _CENTRE_ONLY)
-            and not self.side[host] & (_SIDE_BITS_A | _SIDE_BITS_B)
+            and self._sided_on_plane(sat, host)
             and host in self.sat_hosts[sat] | self._absorbed_hosts(sat, host)
         )
 
@@ -337,21 +346,14 @@ class _State:
         A limb leaves its parent: it touches it at its root, with a small share
         of its samples, and stays apart."""
         return (
-            self.side[part] in (_SIDE_BITS_A, _SIDE_BITS_B)
+            self._sided_on_plane(part, host)
             and self.area[part] <= self.area[host]
-            and bool(self.side[host] & _CENTRE_ONLY)
-            and not self.side[host] & (_SIDE_BITS_A | _SIDE_BITS_B)
             and host in self.nbr[part]
             and self.nbr[part][host][1] >= attach * max(self.samples[part], 1.0)
         )
 
     def _mirrored_leaf_on_plane(self, leaf: int, host: int) -> bool:
-        return (
-            len(self.nbr[leaf]) == 1
-            and self.side[leaf] in (_SIDE_BITS_A, _SIDE_BITS_B)
-            and bool(self.side[host] & _CENTRE_ONLY)
-            and not self.side[host] & (_SIDE_BITS_A | _SIDE_BITS_B)
-        )
+        return len(self.nbr[leaf]) == 1 and self._sided_on_plane(leaf, host)
 
     def merge(self, i: int, j: int, cost: float) -> None:
         """Merge j into i."""
@@ -592,19 +594,22 @@ def symmetric_contacts(inp: ClusterInput, twins: np.ndarray) -> ClusterInput:
     edges = inp.edges
     if edges.shape[0] == 0:
         return inp
-    index = {(int(a), int(b)): e for e, (a, b) in enumerate(edges.tolist())}
-    frac = inp.touch / np.maximum(inp.samples[edges], 1.0)
+    n = inp.n_nodes
+    scale = np.maximum(inp.samples[edges], 1.0)
+    frac = inp.touch / scale
     out = frac.copy()
-    for e, (a, b) in enumerate(edges.tolist()):
-        ta, tb = int(twins[a]), int(twins[b])
-        if ta < 0 or tb < 0:
-            continue
-        f = index.get((ta, tb))
-        if f is not None:
-            out[e] = 0.5 * (frac[e] + frac[f])
-        elif (f := index.get((tb, ta))) is not None:
-            out[e] = 0.5 * (frac[e] + frac[f][::-1])
-    return replace(inp, touch=out * np.maximum(inp.samples[edges], 1.0))
+    keys = edges[:, 0] * n + edges[:, 1]  # edges are i < j
+    order = np.argsort(keys, kind="stable")
+    tw = twins[edges]
+    has = (tw >= 0).all(axis=1)
+    flipped = tw[:, 0] > tw[:, 1]  # the twin edge runs the other way
+    want = np.minimum(tw[:, 0], tw[:, 1]) * n + np.maximum(tw[:, 0], tw[:, 1])
+    at = np.minimum(np.searchsorted(keys[order], want), keys.size - 1)
+    f = order[at]
+    found = has & (keys[f] == want)
+    partner = np.where(flipped[:, None], frac[f][:, ::-1], frac[f])
+    out[found] = 0.5 * (frac[found] + partner[found])
+    return replace(inp, touch=out * scale)
 
 
 def _preset_groups(preset: np.ndarray) -> list[np.ndarray]:

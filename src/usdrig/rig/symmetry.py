@@ -67,7 +67,7 @@ def sides_twins_and_plane(
     c = centroids.shape[0]
     masks = np.zeros(c, np.int64)
     twin = -np.ones(c, np.int64)
-    axis, mid, ok = _plane(centroids, areas, diagonal)
+    axis, mid, ok, near = _plane(centroids, areas, diagonal)
     if axis < 0:
         return masks, twin, -1, 0.0
     tol = tolerances.SYMMETRY_TOLERANCE * diagonal
@@ -76,9 +76,6 @@ def sides_twins_and_plane(
     masks[ok & on_plane] = CENTRE
     masks[ok & ~on_plane & (offset < 0)] = SIDE_A
     masks[ok & ~on_plane & (offset > 0)] = SIDE_B
-    mirrored = centroids.copy()
-    mirrored[:, axis] = 2 * mid - mirrored[:, axis]
-    near, _ok = _match(cKDTree(centroids), areas, mirrored, tol)
     # a twin of a twin is the part itself: pairs only, where both are matched
     pair = ok & ok[near] & (near[near] == np.arange(c))
     twin[pair] = near[pair]
@@ -92,31 +89,36 @@ def twin_asymmetry(component_joint: np.ndarray, twins: np.ndarray) -> tuple[int,
     parts sharing a's joint are the parts sharing b's (parts without a twin
     left out): mirror twins are then limbs with the same joint structure.
     """
-    cj = np.asarray(component_joint)
-    has = twins >= 0
-    pairs = differ = 0
-    for a in np.flatnonzero(twins > np.arange(twins.size)).tolist():
-        b = int(twins[a])
-        mates_a = set(twins[(cj == cj[a]) & has].tolist())
-        mates_b = set(np.flatnonzero((cj == cj[b]) & has).tolist())
-        pairs += 1
-        differ += mates_a != mates_b
-    return pairs, differ
+    # Over the parts with a twin, the pair of a has mirrored joints iff the
+    # parts sharing a's joint are those whose twins share its twin's joint:
+    # a's block is the same in the partition by joint and in the one by the
+    # twin's joint, i.e. both blocks are as large as their intersection.
+    has = np.flatnonzero(twins >= 0)
+    if has.size == 0:
+        return 0, 0
+    own = np.unique(np.asarray(component_joint)[has], return_inverse=True)[1]
+    image = np.unique(np.asarray(component_joint)[twins[has]], return_inverse=True)[1]
+    both = np.unique(own * (image.max() + 1) + image, return_inverse=True)[1]
+    same = (np.bincount(own)[own] == np.bincount(both)[both]) & (
+        np.bincount(image)[image] == np.bincount(both)[both]
+    )
+    first = twins[has] > has  # one part per pair
+    return int(first.sum()), int((first & ~same).sum())
 
 
 def mirror_plane(centroids: np.ndarray, areas: np.ndarray, diagonal: float) -> tuple[int, float]:
     """The mirror plane :func:`sides` finds: its axis (-1 if none) and where on it."""
-    axis, mid, _ok = _plane(centroids, areas, diagonal)
+    axis, mid, _ok, _near = _plane(centroids, areas, diagonal)
     return axis, mid
 
 
 def _plane(
     centroids: np.ndarray, areas: np.ndarray, diagonal: float
-) -> tuple[int, float, np.ndarray | None]:
-    """Axis, position and per-component twin flags of the best mirror plane."""
+) -> tuple[int, float, np.ndarray | None, np.ndarray | None]:
+    """Axis, position, per-component twin flags and matches of the best mirror plane."""
     c = centroids.shape[0]
     if c < 3:
-        return -1, 0.0, None
+        return -1, 0.0, None, None
     tol = tolerances.SYMMETRY_TOLERANCE * diagonal
     lo, hi = centroids.min(axis=0), centroids.max(axis=0)
     total = float(areas.sum()) or 1.0
@@ -130,15 +132,15 @@ def _plane(
         for mid in sorted({0.0, weighted, 0.5 * float(lo[axis] + hi[axis])}):
             mirrored = centroids.copy()
             mirrored[:, axis] = 2 * mid - mirrored[:, axis]
-            _twin, ok = _match(tree, areas, mirrored, tol)
+            match, ok = _match(tree, areas, mirrored, tol)
             score = float(areas[ok].sum()) / total
             if score > best[0]:
-                best = (score, axis, (mid, ok))
+                best = (score, axis, (mid, ok, match))
     score, axis, found = best
     if axis < 0 or score < tolerances.SYMMETRY_MIN_AREA:
-        return -1, 0.0, None
-    mid, ok = found
-    return axis, float(mid), ok
+        return -1, 0.0, None, None
+    mid, ok, match = found
+    return axis, float(mid), ok, match
 
 
 def _match(
@@ -158,7 +160,10 @@ def _match(
     # closest in area, then nearest (candidates come nearest first)
     best = np.argmin(off, axis=1)
     rows = np.arange(c)
-    match = np.where(found[:, 0], idx[rows, best], tree.query(mirrored)[1])
+    match = idx[rows, best]
+    lost = ~found[:, 0]  # nothing within tol: the nearest centre, never a twin
+    if lost.any():
+        match[lost] = tree.query(mirrored[lost])[1]
     return match, off[rows, best] < tolerances.SYMMETRY_AREA
 
 
