@@ -80,6 +80,7 @@ from usdrig.motion.animate import Animated, animate
 from usdrig.motion.mapping import JointMapping
 from usdrig.motion.mapping_file import mapping_to_json
 from usdrig.motion.retarget import JOINT_LIMIT_MODES, ROOT_MOTION_MODES
+from usdrig.motion.trees import FACINGS
 from usdrig.preview import PreviewResult, preview_model
 from usdrig.preview import preview_stage as preview
 from usdrig.rig.build import RigOptions, RigResult, rig_model
@@ -119,6 +120,10 @@ class Options:
     # parent's (usdrig.rig.attachment); "meeting-points": only as far as the
     # points where they meet stay together; "none": the clip's turns as they are.
     joint_limits: str = "geometry"
+    # Which way the model's front faces: "auto" (the format's convention, +Z for
+    # glTF, -Y for a Z-up USD stage, unless the model's mirror plane says it
+    # faces along its other horizontal axis) or a signed axis ("+X", "-Z", ...).
+    facing: str = "auto"
     rig: RigOptions = field(default_factory=RigOptions)  # everything else of the method
     # Where the readers may go (glTF URIs, USD layers) and how big inputs may be.
     read: ReadOptions = field(default_factory=ReadOptions)
@@ -132,6 +137,8 @@ class Options:
             raise ValueError(
                 f"root_motion must be one of {ROOT_MOTION_MODES}, got {self.root_motion!r}"
             )
+        if self.facing not in FACINGS:
+            raise ValueError(f"facing must be one of {FACINGS}, got {self.facing!r}")
         if self.joint_limits not in JOINT_LIMIT_MODES:
             raise ValueError(
                 f"joint_limits must be one of {JOINT_LIMIT_MODES}, got {self.joint_limits!r}"
@@ -331,6 +338,7 @@ def rig(
             root_motion=opts.root_motion,
             joint_limits=opts.joint_limits,
             mapping_file=mapping,
+            facing=opts.facing,
         )
         timings.update(animated.timings)
         warnings.extend(animated.warnings)

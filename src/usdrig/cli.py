@@ -746,6 +746,14 @@ def _add_motion_options(p: argparse.ArgumentParser) -> None:
         help="up axis of the clip (default auto: detected from the skeleton, Y if unsure)",
     )
     p.add_argument(
+        "--facing",
+        choices=("auto", "+X", "-X", "+Y", "-Y", "+Z", "-Z"),
+        default="auto",
+        help="the axis of the model's file its front faces (default auto: the format's "
+        "convention, +Z for glTF and Y-up USD, -Y for Z-up USD, unless the model's mirror "
+        "plane says it faces along its other horizontal axis)",
+    )
+    p.add_argument(
         "--joint-limits",
         choices=("geometry", "meeting-points", "none"),
         default="geometry",
@@ -780,6 +788,7 @@ def run_main_job(args: argparse.Namespace, con: Console) -> int:
             motion_up_axis=args.motion_up_axis,
             root_motion=args.root_motion,
             joint_limits=args.joint_limits,
+            facing=args.facing,
             read=_read_options(args),
         ),
         mapping=args.mapping,
@@ -791,6 +800,7 @@ def run_main_job(args: argparse.Namespace, con: Console) -> int:
     an = res.animated
     assert an is not None and res.mapping is not None
     mf = an.motion_frame
+    con.progress(f"model: faces {an.rig_frame.facing} ({an.rig_frame.facing_source})")
     con.progress(
         f"clip: up {mf.up_axis} ({mf.up_source}), "
         f"{'rest pose' if mf.reference_frame < 0 else f'frame {mf.reference_frame}'} as "
@@ -871,6 +881,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
             motion_up_axis=args.motion_up_axis,
             root_motion=args.root_motion,
             joint_limits=args.joint_limits,
+            facing=args.facing,
             read=_read_options(args),
         ),
         jobs=args.jobs,

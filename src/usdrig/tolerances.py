@@ -71,6 +71,24 @@ SYMMETRY_TOLERANCE: float = 0.01
 SYMMETRY_AREA: float = 0.1
 SYMMETRY_MIN_AREA: float = 0.5
 
+# A model is taken to face along its conventional left-right axis (a glTF
+# character turned to face +X) only when the mirror plane across its
+# conventional front axis maps this much more of its surface onto twins than
+# the plane across its left-right axis (usdrig.motion.trees.model_facing). On
+# the 17 shared characters, all facing +Z, the conventional plane wins by 0.07
+# (the Knight: 0.649 against 0.579) to 1.0 of the area; the tank's hull scores
+# 0.999 across Z and 0.86 across X and keeps its facing too.
+FACING_PLANE_MARGIN: float = 0.25
+# Its feet then say which way it faces: the lowest FACING_FEET_BAND of its
+# height (the soles) reach further forward than the band above, up to 30 %,
+# by at least FACING_FEET_LEAN of the height. Measured on the 17 shared
+# characters as they stand (facing +Z): 13 lean forward by 0.025 to 0.143 of
+# their height; the Quaternius platformer character (0.0), Enemy_Large
+# (-0.008) and the flying robot (-0.015, it has no feet) do not tell, and the
+# Bee leans back (-0.05: its sting hangs lower than its feet).
+FACING_FEET_BAND: float = 0.05
+FACING_FEET_LEAN: float = 0.02
+
 # A.1 between two parts on the mirror plane still applies when they are
 # nested: centres closer than this fraction of the sum of their
 # sphere-equivalent radii (a head's inner and outer shell). On the shared

@@ -6,7 +6,15 @@ import numpy as np
 from test_clustering import make_input
 
 from usdrig.rig.clustering import Criteria, collapse
-from usdrig.rig.symmetry import CENTRE, SIDE_A, SIDE_B, mirror_twins, sides
+from usdrig.rig.symmetry import (
+    CENTRE,
+    SIDE_A,
+    SIDE_B,
+    mirror_twins,
+    sides,
+    sides_and_plane,
+    voted_planes,
+)
 
 
 def biped_centres() -> tuple[np.ndarray, np.ndarray]:
@@ -43,6 +51,24 @@ def test_posed_limb_does_not_move_the_plane_off_the_origin() -> None:
     assert axis == 0
     assert masks[-1] == 0  # no twin: unconstrained
     assert masks[2] == SIDE_A and masks[3] == SIDE_B
+
+
+def test_the_plane_moves_with_the_model() -> None:
+    # A posed biped standing off the origin: the plane is where its twins
+    # mirror, not at its bounding box's or area's centre (both moved by the
+    # raised arm and the extra part), wherever it stands.
+    c, a = biped_centres()
+    c[:, 2] = [0.0, 0.1, 0.2, 0.2, -0.15, -0.15]  # depth: no plane across z
+    c = np.vstack([c, [[2.5, 1.2, 0.3]], [[0.9, 1.6, -0.15]]])
+    a = np.append(a, [0.2, 0.5])
+    c[5], c[7] = c[7].copy(), c[5].copy()  # the right arm raised; a like part where it was
+    base = sides(c, a, diagonal=3.0)[0]
+    rng = np.random.default_rng(7)
+    for shift in [np.zeros(3), [0.013, 0.0, 0.0], *rng.normal(0.0, 5.0, (5, 3))]:
+        masks, axis, mid = sides_and_plane(c + shift, a, diagonal=3.0)
+        assert axis == 0 and abs(mid - float(np.asarray(shift)[0])) < 1e-9
+        assert masks.tolist() == base.tolist()
+    assert voted_planes(c, a, 0, 0.03)[0] == 0.0
 
 
 def test_asymmetric_model_has_no_plane() -> None:

@@ -21,7 +21,14 @@ from usdrig.motion.frame import MotionFrame, motion_frame
 from usdrig.motion.mapping import JointMapping, branches, map_skeletons, tree_centralities
 from usdrig.motion.mapping_file import apply_overrides, read_mapping_file
 from usdrig.motion.retarget import RetargetResult, retarget
-from usdrig.motion.trees import RigFrame, motion_map_tree, motion_subtree, rig_frame, rig_map_tree
+from usdrig.motion.trees import (
+    RigFrame,
+    default_facing,
+    motion_map_tree,
+    motion_subtree,
+    rig_frame,
+    rig_map_tree,
+)
 from usdrig.rig.build import RigResult, joining_subtree, reroot
 from usdrig.rig.rigged import Rig
 
@@ -121,13 +128,18 @@ def animate(
     root_motion: str = "full",
     joint_limits: str = "geometry",
     mapping_file: str | os.PathLike[str] | None = None,
+    facing: str = "auto",
 ) -> Animated:
     """Map *motion* onto the rig of *details* and retarget it.
+
+    *facing*: which way the model's front faces, a signed axis of its file, or
+    "auto" (:func:`usdrig.motion.trees.model_facing`: the file's convention
+    unless its mirror plane says it faces along another axis).
 
     Raises
     ------
     InputError
-        The clip has no frames; a bad mapping file.
+        The clip has no frames; a bad mapping file; *facing* is the model's up axis.
     """
     if motion.n_frames == 0:
         raise InputError(
@@ -143,9 +155,15 @@ def animate(
     except ValueError as exc:
         raise InputError(str(exc), file=motion.file or None, hint="use Y or Z") from exc
     joints = motion_subtree(motion, frame.hips)
-    as_rigged = rig_map_tree(
-        details.rig, rig_frame(details.rig, centroids, areas), root_on_plane=False
-    )
+    try:
+        first = rig_frame(details.rig, centroids, areas, facing=facing)
+    except ValueError as exc:
+        raise InputError(
+            str(exc),
+            file=details.rig.model.scene.file or None,
+            hint="give a horizontal axis of the model, or auto",
+        ) from exc
+    as_rigged = rig_map_tree(details.rig, first, root_on_plane=False)
     hips = motion_map_tree(motion, frame, joints).positions[0]
     root = mapping_root(
         details.rig, areas, as_rigged.positions, hips, as_rigged.grounded, as_rigged.sides
@@ -157,7 +175,9 @@ def animate(
         areas,
         details.samples,
         details.graph.epsilon_abs,
+        facing=first.facing,
     )
+    rf = replace(rf, facing_source=first.facing_source)
     target = rig_map_tree(rig, rf)
     low_of_joint, low_parents = low_resolution_tree(rig, details.low.labels)
     comps = [np.flatnonzero(rig.component_joint == j) for j in range(rig.n_joints)]
@@ -180,6 +200,12 @@ def animate(
             best = (total, pose, candidate, source)
     _total, mapping_pose, mapping, source = best
     warnings: list[str] = []
+    if first.facing_source not in ("given", "convention"):
+        warnings.append(
+            f"the model is taken to face {first.facing} (from its {first.facing_source}), "
+            f"not its format's {default_facing(details.rig.model.scene.up_axis)}; "
+            "pass --facing to choose"
+        )
     if len(motion.skeleton.roots) > 1:
         warnings.append(
             f"{motion.file}: the clip has {len(motion.skeleton.roots)} root joints; "

@@ -23,11 +23,14 @@ from usdrig.motion.kinematics import rest_world_positions
 from usdrig.rig.attachment import MeetingPairs, meeting_pairs
 from usdrig.rig.rigged import Rig
 from usdrig.rig.sampling import Samples
-from usdrig.rig.symmetry import mirror_plane
+from usdrig.rig.symmetry import mirror_plane_scores
 
 __all__ = [
     "MapTree",
     "RigFrame",
+    "FACINGS",
+    "default_facing",
+    "model_facing",
     "model_to_canonical",
     "motion_map_tree",
     "motion_subtree",
@@ -81,11 +84,85 @@ class MapTree:
         return len(self.names)
 
 
-def model_to_canonical(up_axis: str) -> np.ndarray:
-    """(3, 3) rotation from the model's frame to Y-up (a Z-up model's +Y becomes -Z)."""
-    if up_axis == "Z":
-        return np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
-    return np.eye(3)
+# How the model faces: "auto" (the file's convention unless its symmetry says
+# otherwise, see model_facing) or a signed axis of the model's file.
+FACINGS = ("auto", "+X", "-X", "+Y", "-Y", "+Z", "-Z")
+
+
+def _axis(name: str) -> np.ndarray:
+    v = np.zeros(3)
+    v["XYZ".index(name[-1])] = -1.0 if name[0] == "-" else 1.0
+    return v
+
+
+def default_facing(up_axis: str) -> str:
+    """The front of a model by its ecosystem's convention: +Z for a Y-up model
+    (glTF 2.0, section 3.4: "the front of a glTF asset faces +Z"), -Y for a
+    Z-up one (Blender's: its front view looks along +Y at a character facing it,
+    and its glTF exporter turns -Y into +Z)."""
+    return "-Y" if up_axis == "Z" else "+Z"
+
+
+def model_to_canonical(up_axis: str, facing: str = "") -> np.ndarray:
+    """(3, 3) rotation from the model's frame to the canonical one: its up axis
+    to +Y, *facing* (a signed axis of the model's frame, "" = the convention,
+    :func:`default_facing`) to +Z, its left (up x facing) to +X."""
+    up = _axis("Z" if up_axis == "Z" else "Y")
+    face = _axis(facing or default_facing(up_axis))
+    if abs(float(face @ up)) > 0.5:
+        raise ValueError(f"the model cannot face {facing}: that is its up axis ({up_axis})")
+    return np.stack([np.cross(up, face), up, face])
+
+
+def model_facing(
+    points: np.ndarray,
+    triangles: np.ndarray,
+    up_axis: str,
+    scores: np.ndarray,
+) -> tuple[str, str]:
+    """Which way a model faces when nobody said: (facing, how it was decided).
+
+    A character's mirror plane runs through its front and back, so it lies
+    across its left-right axis. The file's convention (:func:`default_facing`)
+    is kept unless the plane across the conventional front axis maps at least
+    :data:`~usdrig.tolerances.FACING_PLANE_MARGIN` more of the surface onto
+    twins than the plane across the conventional left-right axis: the model
+    then faces along its other horizontal axis, and its feet say which way (a
+    foot reaches further forward than the shin above it: the area-weighted
+    mean of the lowest :data:`~usdrig.tolerances.FACING_FEET_BAND` of the
+    height against the band above it, up to 0.3), +X or -X (+Y or -Y) when
+    they do not.
+
+    *scores*: :func:`usdrig.rig.symmetry.plane_scores` of the model's parts.
+    """
+    conv = default_facing(up_axis)
+    m = model_to_canonical(up_axis, conv)
+    side_axis = int(np.argmax(np.abs(m[0])))  # the conventional left-right axis
+    front_axis = int(np.argmax(np.abs(m[2])))
+    if not scores[front_axis] >= scores[side_axis] + tolerances.FACING_PLANE_MARGIN:
+        return conv, "convention"
+    # The model faces along its conventional left-right axis: which way?
+    tri = np.asarray(triangles)
+    if tri.shape[0] == 0:
+        return "+" + "XYZ"[side_axis], "mirror plane"
+    a, b, c = points[tri[:, 0]], points[tri[:, 1]], points[tri[:, 2]]
+    area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    cen = (a + b + c) / 3.0
+    height = cen @ m[1]
+    lo, hi = float(height.min()), float(height.max())
+    rel = (height - lo) / ((hi - lo) or 1.0)
+    along = cen[:, side_axis]
+    feet = rel < tolerances.FACING_FEET_BAND
+    shins = (rel >= tolerances.FACING_FEET_BAND) & (rel < 0.3)
+    lean = 0.0
+    if area[feet].sum() > 0 and area[shins].sum() > 0:
+        lean = float(np.average(along[feet], weights=area[feet])) - float(
+            np.average(along[shins], weights=area[shins])
+        )
+    name = "XYZ"[side_axis]
+    if abs(lean) < tolerances.FACING_FEET_LEAN * (hi - lo):
+        return "+" + name, "mirror plane; its feet do not tell its front from its back"
+    return ("-" if lean < 0 else "+") + name, "mirror plane and feet"
 
 
 @dataclass(frozen=True)
@@ -105,6 +182,8 @@ class RigFrame:
     # Each joint's meeting pairs with its parent (canonical, rest; None: nothing
     # to hold): its turns are limited so that they hold (usdrig.rig.attachment).
     meeting: tuple[MeetingPairs | None, ...] = ()
+    facing: str = "+Z"  # the model's front, a signed axis of its file
+    facing_source: str = "convention"  # "given", "convention" or model_facing's reason
 
 
 def rig_frame(
@@ -113,6 +192,7 @@ def rig_frame(
     areas: np.ndarray,
     samples: Samples | None = None,
     contact: float = 0.0,
+    facing: str = "auto",
 ) -> RigFrame:
     """The rig in canonical coordinates.
 
@@ -123,9 +203,27 @@ def rig_frame(
     samples : the surface samples; with them, each joint's meeting pairs with
         its parent (joint limits), pairs within *contact* (model units) of the
         closest one, with the parent's surface normals at its samples
+    facing : a signed axis of the model's file its front faces (one of
+        :data:`FACINGS`), or "auto": :func:`model_facing`
+
+    Raises
+    ------
+    ValueError
+        *facing* is not one of :data:`FACINGS` or is the model's up axis.
     """
-    m = model_to_canonical(rig.model.scene.up_axis)
-    pts = rig.model.scene.points[np.unique(rig.model.scene.triangles)] @ m.T
+    if facing not in FACINGS:
+        raise ValueError(f"facing must be one of {', '.join(FACINGS)}; got {facing!r}")
+    scene = rig.model.scene
+    used = scene.points[np.unique(scene.triangles)]
+    # (a rotation of the model keeps its bounding box's diagonal: a permutation of axes)
+    diagonal = float(np.linalg.norm(used.max(axis=0) - used.min(axis=0))) or 1.0
+    axis, mid, scores = mirror_plane_scores(centroids, areas, diagonal)
+    if facing == "auto":
+        facing, source = model_facing(scene.points, scene.triangles, scene.up_axis, scores)
+    else:
+        source = "given"
+    m = model_to_canonical(scene.up_axis, facing)
+    pts = used @ m.T
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     k = rig.n_joints
     area = np.bincount(rig.component_joint, weights=areas, minlength=k)
@@ -155,13 +253,12 @@ def rig_frame(
             normals=samples.normals @ m.T,
         )
     centre = np.array([(lo[0] + hi[0]) / 2, 0.0, (lo[2] + hi[2]) / 2])
-    # Sides are taken from the mirror plane where the model has one across x
-    # (the canonical x is the model's): the bounding box's centre moves with a
+    # Sides are taken from the mirror plane where the model has one across its
+    # left-right axis (the canonical x): the bounding box's centre moves with a
     # raised arm (BrainStem's, 2.5 % of its height), and a hip part on the plane
     # had been a left one, carrying the whole body as its limb.
-    axis, mid = mirror_plane(centroids, areas, float(np.linalg.norm(hi - lo)) or 1.0)
-    if axis == 0:
-        centre[0] = mid
+    if axis >= 0 and abs(m[0, axis]) > 0.5:
+        centre[0] = float(m[0, axis]) * mid
     return RigFrame(
         to_canonical=m,
         pivots=rig.joint_positions @ m.T,
@@ -172,6 +269,8 @@ def rig_frame(
         centre=centre,
         support=tuple(support),
         meeting=meeting,
+        facing=facing,
+        facing_source=source,
     )
 
 

@@ -7,9 +7,10 @@ a part that has a mirror twin into the central body, nor a left part with a
 right one.
 
 The plane is found among axis-aligned planes (models from libraries are
-authored axis-aligned) through the origin, the area-weighted centre or the
-bounding-box centre: the one whose reflection maps the most surface area onto
-components of the same area.
+authored axis-aligned) through the area-weighted centre, the bounding-box
+centre or where pairs of like parts vote for it (:func:`voted_planes`): the
+one whose reflection maps the most surface area onto components of the same
+area. None of the three depends on where the model stands in its file.
 """
 
 from __future__ import annotations
@@ -112,35 +113,123 @@ def mirror_plane(centroids: np.ndarray, areas: np.ndarray, diagonal: float) -> t
     return axis, mid
 
 
-def _plane(
+def mirror_plane_scores(
     centroids: np.ndarray, areas: np.ndarray, diagonal: float
-) -> tuple[int, float, np.ndarray | None, np.ndarray | None]:
-    """Axis, position, per-component twin flags and matches of the best mirror plane."""
+) -> tuple[int, float, np.ndarray]:
+    """:func:`mirror_plane`, and per axis (3,) the share of the surface the best
+    plane across that axis maps onto twins (or keeps on the plane)."""
+    scores, found = _planes(centroids, areas, diagonal)
+    axis, mid, _ok, _near = _best_plane(scores, found)
+    return axis, mid, scores
+
+
+def _planes(
+    centroids: np.ndarray, areas: np.ndarray, diagonal: float
+) -> tuple[np.ndarray, list[tuple[float, np.ndarray, np.ndarray] | None]]:
+    """Per axis, the best plane's score and (position, twin flags, matches)."""
+    scores = np.zeros(3)
+    found: list[tuple[float, np.ndarray, np.ndarray] | None] = [None, None, None]
     c = centroids.shape[0]
     if c < 3:
-        return -1, 0.0, None, None
+        return scores, found
     tol = tolerances.SYMMETRY_TOLERANCE * diagonal
     lo, hi = centroids.min(axis=0), centroids.max(axis=0)
     total = float(areas.sum()) or 1.0
     tree = cKDTree(centroids)
-    best = (0.0, -1, None)
     for axis in range(3):
-        # Candidate planes: the origin (library models are usually authored
-        # about it), the area-weighted centre and the bounding-box centre; a
-        # posed limb moves the last two, not the first.
+        # Candidate planes: where the most area of like-area pairs mirrors
+        # (voted_plane: models are authored symmetric, wherever they stand),
+        # the area-weighted centre and the bounding-box centre; a posed limb
+        # moves the last two, not the first.
         weighted = float(np.average(centroids[:, axis], weights=np.maximum(areas, 1e-30)))
-        for mid in sorted({0.0, weighted, 0.5 * float(lo[axis] + hi[axis])}):
+        candidates = {weighted, 0.5 * float(lo[axis] + hi[axis])}
+        candidates.update(voted_planes(centroids, areas, axis, tol))
+        for mid in sorted(candidates):
             mirrored = centroids.copy()
             mirrored[:, axis] = 2 * mid - mirrored[:, axis]
             match, ok = _match(tree, areas, mirrored, tol)
             score = float(areas[ok].sum()) / total
-            if score > best[0]:
-                best = (score, axis, (mid, ok, match))
-    score, axis, found = best
-    if axis < 0 or score < tolerances.SYMMETRY_MIN_AREA:
+            if score > scores[axis]:
+                scores[axis] = score
+                found[axis] = (mid, ok, match)
+    return scores, found
+
+
+def _plane(
+    centroids: np.ndarray, areas: np.ndarray, diagonal: float
+) -> tuple[int, float, np.ndarray | None, np.ndarray | None]:
+    """Axis, position, per-component twin flags and matches of the best mirror plane."""
+    return _best_plane(*_planes(centroids, areas, diagonal))
+
+
+def _best_plane(
+    scores: np.ndarray, found: list[tuple[float, np.ndarray, np.ndarray] | None]
+) -> tuple[int, float, np.ndarray | None, np.ndarray | None]:
+    axis = int(np.argmax(scores))  # the lowest axis on ties
+    best = found[axis]
+    if best is None or scores[axis] < tolerances.SYMMETRY_MIN_AREA:
         return -1, 0.0, None, None
-    mid, ok, match = found
+    mid, ok, match = best
     return axis, float(mid), ok, match
+
+
+def voted_planes(
+    centroids: np.ndarray, areas: np.ndarray, axis: int, tol: float, count: int = 3
+) -> list[float]:
+    """Where along *axis* mirror planes map the most area of parts onto parts
+    of like area, heaviest first (at most *count*).
+
+    Every pair of parts of like area (SYMMETRY_AREA) whose centres agree
+    across the axis within *tol*, and lie apart along it, votes with both
+    areas for the plane halfway between them, and every part with its own
+    area for a plane through its centre (a part on the plane is its own
+    twin), so that a vote weighs what the plane's score counts. The votes are
+    binned at *tol*; each of the heaviest runs of three bins (not overlapping)
+    gives a plane at the weighted median of its pair votes (of all its votes
+    if it has none): twins mirror exactly where the model was authored
+    symmetric, a part's own centre only as far as the part is symmetric.
+    Unlike a fixed candidate (the file's origin), the planes move with the
+    model: a character standing off the origin keeps its twins. Several,
+    since a row of like parts (an engine's bolts) votes for planes between
+    its members.
+    """
+    others = [a for a in range(3) if a != axis]
+    pairs = cKDTree(centroids[:, others]).query_pairs(tol, output_type="ndarray")
+    pairs = pairs.reshape(-1, 2)
+    i, j = pairs[:, 0], pairs[:, 1]
+    small = np.minimum(areas[i], areas[j])
+    large = np.maximum(areas[i], areas[j])
+    like = (large - small) <= tolerances.SYMMETRY_AREA * np.maximum(small, 1e-30)
+    apart = np.abs(centroids[i, axis] - centroids[j, axis]) > tol
+    keep = like & apart
+    mid = np.concatenate(
+        [0.5 * (centroids[i[keep], axis] + centroids[j[keep], axis]), centroids[:, axis]]
+    )
+    w = np.concatenate([small[keep] + large[keep], areas])
+    paired = np.arange(mid.size) < int(keep.sum())
+    if mid.size == 0:
+        return []
+    bins = np.floor((mid - mid.min()) / tol).astype(np.int64)
+    heavy = np.bincount(bins, weights=w)
+    run = heavy.copy()
+    run[1:] += heavy[:-1]
+    run[:-1] += heavy[1:]
+    out: list[float] = []
+    for _ in range(count):
+        best = int(np.argmax(run))  # the lowest bin on ties: deterministic
+        if not run[best] > 0:
+            break
+        near = np.abs(bins - best) <= 1
+        use = near & paired if (near & paired).any() else near
+        out.append(_weighted_median(mid[use], w[use]))
+        run[max(best - 2, 0) : best + 3] = 0.0  # the next run shares no bin with this one
+    return out
+
+
+def _weighted_median(values: np.ndarray, weights: np.ndarray) -> float:
+    order = np.argsort(values, kind="stable")
+    cum = np.cumsum(weights[order])
+    return float(values[order][int(np.searchsorted(cum, 0.5 * cum[-1]))])
 
 
 def _match(

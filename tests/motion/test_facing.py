@@ -1,0 +1,207 @@
+"""Which way the model faces: the convention, --facing, and the mirror plane's say."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pxr import Usd, UsdSkel
+from pygltflib import GLTF2, Node
+
+from usdrig import api, demo
+from usdrig.motion.trees import FACINGS, default_facing, model_facing, model_to_canonical
+
+
+def turn(deg: float) -> np.ndarray:
+    """4x4 turn about +Y (column vectors)."""
+    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
+    m = np.eye(4)
+    m[0, 0], m[0, 2], m[2, 0], m[2, 2] = c, s, -s, c
+    return m
+
+
+def turned_glb(src: Path, matrix: np.ndarray, out: Path) -> Path:
+    """*src* with its scene's root nodes under one node carrying *matrix*."""
+    g = GLTF2().load(str(src))
+    scene = g.scenes[g.scene or 0]
+    g.nodes.append(
+        Node(name="turn", matrix=[float(v) for v in matrix.T.ravel()], children=scene.nodes)
+    )
+    scene.nodes = [len(g.nodes) - 1]
+    g.save_binary(str(out))
+    return out
+
+
+@pytest.fixture(scope="module")
+def inputs(tmp_path_factory) -> tuple[Path, Path]:
+    robot, walk = demo.write_demo_inputs(tmp_path_factory.mktemp("inputs"))
+    return Path(robot), Path(walk)
+
+
+def joint_world(stage_path: Path, times: list[float]) -> np.ndarray:
+    """(T, K, 3) world positions of the Skeleton's joints at *times*."""
+    stage = Usd.Stage.Open(str(stage_path))
+    skel = next(UsdSkel.Skeleton(p) for p in stage.Traverse() if p.IsA(UsdSkel.Skeleton))
+    query = UsdSkel.Cache().GetSkelQuery(skel)
+    out = []
+    for t in times:
+        xf = np.array(query.ComputeJointSkelTransforms(Usd.TimeCode(t))).reshape(-1, 4, 4)
+        out.append(xf[:, 3, :3])  # row vectors: translation in the last row
+    return np.array(out)
+
+
+@pytest.mark.parametrize("facing", [f for f in FACINGS if f != "auto"])
+@pytest.mark.parametrize("up", ["Y", "Z"])
+def test_model_to_canonical_turns_front_to_z_and_up_to_y(up: str, facing: str) -> None:
+    if facing[-1] == up:
+        with pytest.raises(ValueError, match="up axis"):
+            model_to_canonical(up, facing)
+        return
+    m = model_to_canonical(up, facing)
+    assert np.allclose(m @ m.T, np.eye(3)) and np.linalg.det(m) == pytest.approx(1.0)
+    axis = {"X": 0, "Y": 1, "Z": 2}
+    front, upv = np.zeros(3), np.zeros(3)
+    front[axis[facing[-1]]] = -1.0 if facing[0] == "-" else 1.0
+    upv[axis[up]] = 1.0
+    assert np.allclose(m @ front, [0, 0, 1]) and np.allclose(m @ upv, [0, 1, 0])
+
+
+def test_the_conventions() -> None:
+    # glTF's front is +Z; a Z-up stage's front is -Y (as before: +Y became -Z)
+    assert default_facing("Y") == "+Z" and default_facing("Z") == "-Y"
+    assert np.allclose(model_to_canonical("Y"), np.eye(3))
+    assert np.allclose(model_to_canonical("Z"), [[1, 0, 0], [0, 0, 1], [0, -1, 0]])
+
+
+def boxes(parts: list[tuple[tuple[float, float, float], tuple[float, float, float]]]):
+    """Points and triangles of axis-aligned boxes (size, centre)."""
+    pts, tris = [], []
+    for size, centre in parts:
+        corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+        base = len(pts) * 8
+        pts.append(0.5 * corners * np.array(size) + np.array(centre))
+        # 12 triangles over the 8 corners (orientation does not matter here)
+        faces = [
+            (0, 1, 3),
+            (0, 3, 2),
+            (4, 6, 7),
+            (4, 7, 5),
+            (0, 4, 5),
+            (0, 5, 1),
+            (2, 3, 7),
+            (2, 7, 6),
+            (0, 2, 6),
+            (0, 6, 4),
+            (1, 5, 7),
+            (1, 7, 3),
+        ]
+        tris.extend([(base + i, base + j, base + k) for i, j, k in faces])
+    return np.concatenate(pts), np.array(tris, np.int64)
+
+
+def figure(foot_reach: float) -> tuple[np.ndarray, np.ndarray]:
+    """A box figure facing +X (Y up): its feet reach *foot_reach* ahead of its legs."""
+    return boxes(
+        [
+            ((0.3, 0.8, 0.6), (0.0, 1.2, 0.0)),  # torso
+            ((0.35, 0.4, 0.4), (0.0, 1.8, 0.0)),  # head
+            *[((0.2, 0.7, 0.2), (0.0, 0.45, z)) for z in (-0.15, 0.15)],  # legs
+            *[((0.2 + foot_reach, 0.1, 0.2), (foot_reach / 2, 0.05, z)) for z in (-0.15, 0.15)],
+        ]
+    )
+
+
+@pytest.mark.parametrize(
+    ("scores", "reach", "expect", "how"),
+    [
+        ((1.0, 0.0, 0.9), 0.2, "+Z", "convention"),  # the plane across X wins: as glTF says
+        ((0.8, 0.0, 1.0), 0.2, "+Z", "convention"),  # across Z, but not by the margin
+        ((0.5, 0.0, 1.0), 0.2, "+X", "mirror plane and feet"),
+        ((0.5, 0.0, 1.0), -0.2, "-X", "mirror plane and feet"),
+        ((0.5, 0.0, 1.0), 0.0, "+X", "mirror plane; its feet do not tell its front from its back"),
+    ],
+)
+def test_the_mirror_plane_says_along_which_axis_and_the_feet_which_way(
+    scores: tuple[float, float, float], reach: float, expect: str, how: str
+) -> None:
+    pts, tris = figure(reach)
+    assert model_facing(pts, tris, "Y", np.array(scores)) == (expect, how)
+
+
+def test_a_z_up_figure_faces_minus_y_or_along_x() -> None:
+    pts, tris = figure(0.2)
+    zup = pts[:, [0, 2, 1]] * np.array([1.0, -1.0, 1.0])  # (x, y, z) -> (x, -z, y)
+    assert model_facing(zup, tris, "Z", np.array([1.0, 0.9, 0.0])) == ("-Y", "convention")
+    assert model_facing(zup, tris, "Z", np.array([0.5, 1.0, 0.0])) == (
+        "+X",
+        "mirror plane and feet",
+    )
+
+
+def test_a_turned_model_walks_as_the_original_turned(inputs, tmp_path: Path) -> None:
+    robot, walk = inputs
+    base = api.rig(robot, walk, output=tmp_path / "base.usdc")
+    times = [0.0, 15.0, 30.0, 45.0]
+    ref = joint_world(tmp_path / "base.usdc", times)
+    for deg, facing in ((90, "+X"), (-90, "-X"), (180, "-Z")):
+        m = turn(deg)
+        glb = turned_glb(robot, m, tmp_path / f"robot_{deg}.glb")
+        out = tmp_path / f"turned_{deg}.usdc"
+        res = api.rig(glb, walk, output=out, options=api.Options(facing=facing))
+        assert res.animated is not None and res.animated.rig_frame.facing_source == "given"
+        assert res.mapping.source_names == base.mapping.source_names
+        got = joint_world(out, times)
+        assert np.allclose(got, ref @ m[:3, :3].T, atol=1e-4 * float(np.ptp(ref)))
+        assert not any("taken to face" in w for w in res.warnings)
+
+
+@pytest.mark.parametrize(("deg", "expect"), [(90, "+X"), (-90, "-X")])
+def test_a_turned_character_is_found_turned(
+    shared_data: Path, tmp_path: Path, deg: int, expect: str
+) -> None:
+    # George's mirror plane runs across X (1.0 of its area; 0.1 across Z): turned
+    # a quarter, it runs across Z, and its feet point along +X or -X.
+    george = shared_data / "meshes" / "quaternius-mech" / "George.glb"
+    walk = shared_data / "motion" / "clips" / "cmu_12_01_walk.bvh"
+    base = api.rig(george, walk)
+    res = api.rig(turned_glb(george, turn(deg), tmp_path / "george.glb"), walk)
+    assert res.animated is not None
+    assert res.animated.rig_frame.facing == expect
+    assert res.animated.rig_frame.facing_source == "mirror plane and feet"
+    assert res.mapping.source_names == base.mapping.source_names
+    assert any(f"taken to face {expect}" in w for w in res.warnings)
+
+
+def test_a_half_turned_model_without_facing_swaps_its_sides(inputs, tmp_path: Path) -> None:
+    # The convention cannot see a half turn: the mirror plane is the same. The
+    # left limbs then take the clip's right ones, which --facing -Z undoes (above).
+    robot, walk = inputs
+    base = api.rig(robot, walk)
+    glb = turned_glb(robot, turn(180), tmp_path / "robot_180.glb")
+    res = api.rig(glb, walk)
+    swapped = [
+        s.replace("Left", "#").replace("Right", "Left").replace("#", "Right")
+        for s in base.mapping.source_names
+    ]
+    assert res.mapping.source_names == tuple(swapped)
+    assert res.mapping.source_names != base.mapping.source_names
+
+
+def test_facing_the_up_axis_is_refused_in_one_line(inputs, tmp_path: Path) -> None:
+    robot, walk = inputs
+    out = tmp_path / "o.usda"
+    proc = subprocess.run(
+        [sys.executable, "-m", "usdrig", str(robot), str(walk), str(out), "--facing", "+Y"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode != 0 and not out.exists()
+    lines = [ln for ln in proc.stderr.strip().splitlines() if ln.startswith("usdrig: error")]
+    assert len(lines) == 1 and "cannot face +Y" in lines[0], proc.stderr
+    with pytest.raises(ValueError, match="facing"):
+        api.Options(facing="forward")
