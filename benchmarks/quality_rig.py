@@ -8,7 +8,7 @@ both ways (% of model height), rig joints that move no geometry, twin pairs
 of parts whose joints do not mirror (``usdrig.rig.symmetry.twin_asymmetry``),
 structure problems.
 
-Run: ``python benchmarks/quality_rig.py [--data DIR] [--out DIR] [--json FILE]``.
+Run: ``python benchmarks/quality_rig.py [--data DIR] [--out DIR] [--json FILE] [--seeds 1,2,3,4]``.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ import numpy as np
 from benchdata import default_data_dir
 
 from usdrig.api import Options, rig
+from usdrig.rig.build import RigOptions
 from usdrig.rig.symmetry import mirror_twins, twin_asymmetry
 
 # The 17 characters of ../shared/data (the targets apply to them); the other
@@ -75,9 +76,12 @@ def run_rigeval(rigeval: Path, stage: Path, gt: Path, motion: Path | None = None
     return json.loads(proc.stdout)
 
 
-def measure(model: Path, gt: Path, out_dir: Path, rigeval: Path, components: str) -> dict:
+def measure(
+    model: Path, gt: Path, out_dir: Path, rigeval: Path, components: str, seed: int = 0
+) -> dict:
     out = out_dir / (model.stem + ".usdc")
-    res = rig(model, output=out, options=Options(components=components))
+    opts = Options(components=components, rig=RigOptions(seed=seed))
+    res = rig(model, output=out, options=opts)
     rep = run_rigeval(rigeval, out, gt)
     counts, g = rep.get("counts", {}), rep.get("gt", {})
     # rigeval averages over every artist joint, IK pole targets and finger
@@ -113,22 +117,41 @@ def measure(model: Path, gt: Path, out_dir: Path, rigeval: Path, components: str
     }
 
 
+def _meets(r: dict) -> bool:
+    """The motion issue's targets for usdrig rig: recall, ARI and the moving joints' error."""
+    recall, ari = r["cut_recall"] or 0, r["ari"] or 0
+    return recall >= 0.9 and ari >= 0.4 and r["joint_err_moving_pct"] < 5
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     default = str(default_data_dir())
     ap.add_argument("--data", default=default)
     ap.add_argument("--out", default=None, help="keep the rigged stages in this folder")
     ap.add_argument("--json", default=None, help="also write the rows as JSON")
+    ap.add_argument(
+        "--seeds",
+        default="",
+        help="also rig every character with these sampling seeds (e.g. 1,2,3,4) and print "
+        "how often it meets the targets: the surface samples' offsets are arbitrary, and "
+        "a rule that holds only for some of them is on a knife's edge",
+    )
     args = ap.parse_args()
     data = Path(args.data)
     rigeval = data.parent / "tools" / "rigeval.py"
+    seeds = [int(x) for x in args.seeds.split(",") if x.strip()]
     rows = []
+    spread: dict[str, list[dict]] = {}
     with tempfile.TemporaryDirectory() as tmp:
         out_dir = Path(args.out) if args.out else Path(tmp)
         out_dir.mkdir(parents=True, exist_ok=True)
         for model, gt, _entry in models(data):
             rows.append(measure(model, gt, out_dir, rigeval, "islands"))
             print(f"measured {model.name}", file=sys.stderr)
+            if seeds and model.name in CHARACTERS:
+                spread[model.name] = [rows[-1]] + [
+                    measure(model, gt, out_dir, rigeval, "islands", seed) for seed in seeds
+                ]
     head = (
         "| model | parts | rig joints | artist joints | cut recall | cut precision | ARI "
         "| joint err artist->rig % | joint err rig->artist % | moving artist joints "
@@ -145,6 +168,28 @@ def main() -> int:
             f"| {r['moving_artist_joints']} | {r['joint_err_moving_pct']} | {r['idle_joints']} "
             f"| {r['twin_pairs_differing']} / {r['twin_pairs']} |"
         )
+    if spread:
+        print()
+        print(f"Over the sampling seeds 0 (above) and {', '.join(map(str, seeds))}:")
+        print()
+        print("| character | targets met | cut recall | ARI | joint err moving->rig % |")
+        print("| --- | --- | --- | --- | --- |")
+        for name, runs in spread.items():
+            met = sum(_meets(r) for r in runs)
+
+            def span(key: str, runs: list[dict] = runs) -> str:
+                lo, hi = min(r[key] for r in runs), max(r[key] for r in runs)
+                return f"{lo}" if lo == hi else f"{lo} to {hi}"
+
+            print(
+                f"| {name} | {met} of {len(runs)} | {span('cut_recall')} | {span('ari')} "
+                f"| {span('joint_err_moving_pct')} |"
+            )
+        total = sum(_meets(r) for runs in spread.values() for r in runs)
+        n = sum(len(runs) for runs in spread.values())
+        print()
+        per_seed = total / (1 + len(seeds))
+        print(f"targets met in {total} of {n} runs ({per_seed:.1f} characters a seed)")
     bad = [r for r in rows if r["structure"]]
     for r in bad:
         print(f"structure problems in {r['model']}: {r['structure']}", file=sys.stderr)

@@ -274,14 +274,14 @@ def test_brainstem_is_connected_after_repair(shared_data):
     model = split(load_scene(shared_data / "meshes" / "brainstem" / "BrainStem.glb"))
     s = sample_components(model)
     g = contact_graph(model, s)
-    # Recorded in docs/contact.md: at 0.5 % BrainStem is one piece with 937 edges.
+    # Recorded in docs/contact.md: at 0.5 % BrainStem is one piece with 920 edges.
     assert g.n_nodes == 391
     assert g.pieces_before_repair == 1
-    assert g.n_contact == 937 and g.n_proximity == 0
+    assert g.n_contact == 920 and g.n_proximity == 0
     assert_connected(g)
     low = contact_graph(model, s, epsilon=0.001)
-    assert low.pieces_before_repair == 75
-    assert low.n_proximity == 74
+    assert low.pieces_before_repair == 94
+    assert low.n_proximity == 93
     assert_connected(low)
 
 

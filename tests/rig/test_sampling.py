@@ -118,6 +118,25 @@ def test_same_seed_same_samples_other_seed_other_points():
     assert not np.allclose(a.points, c.points)
 
 
+def test_a_part_is_sampled_alike_whatever_its_id():
+    # The same boxes listed in another order (another exporter's node order):
+    # each box gets the same samples; two like boxes (mirror twins) get the
+    # same pattern, moved.
+    lo = np.array([[0, 0, 0], [3, 0, 0], [-4, 0, 0], [6, 0, 0]], float)
+    hi = np.array([[1, 1, 1], [4, 2, 1], [-3, 2, 1], [6.5, 0.5, 0.5]], float)
+    a = sample_components(boxes(lo, hi))
+    order = [3, 1, 0, 2]
+    b = sample_components(boxes(lo[order], hi[order]))
+    for new, old in enumerate(order):
+        pa = a.points[a.start[old] : a.start[old + 1]]
+        pb = b.points[b.start[new] : b.start[new + 1]]
+        # (equal but for the last bits: the triangle search keys add the id)
+        assert pa.shape == pb.shape and np.allclose(pa, pb, rtol=0, atol=1e-9)
+    twin1 = a.points[a.start[1] : a.start[2]]
+    twin2 = a.points[a.start[2] : a.start[3]]
+    assert np.allclose(twin1 - lo[1], twin2 - lo[2])
+
+
 def test_component_without_area_is_sampled_at_its_vertices():
     box = boxes([[0, 0, 0]], [[1, 1, 1]]).scene
     # Add a degenerate component: two zero-area triangles on a line.

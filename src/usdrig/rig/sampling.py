@@ -9,8 +9,13 @@ Sampling one component with ``n`` points:
 
 1. Hammersley points ``(i / n, phi2(i))``, ``i = 0..n-1`` in the unit square
    (``phi2`` the base-2 radical inverse), shifted by a Cranley-Patterson rotation
-   (a random offset modulo 1 per component, drawn from ``seed``) so that
-   components do not all start their pattern in the same corner.
+   (an offset modulo 1 per component) so that components do not all start
+   their pattern in the same corner. The offset is a hash of ``seed`` and the
+   component's own triangle and sample counts, not of its id: the same part
+   is sampled the same way whatever the order of the file's nodes (drawn in
+   id order, BrainStem's nodes in reverse order had made 66 joints instead
+   of 72, the tank 15 instead of 19, Medieval 6 instead of 7), and mirror
+   twins built alike get the same offset.
 2. The first coordinate picks a triangle through the component's cumulative
    triangle areas (area-proportional), and is rescaled to ``[0, 1)`` inside that
    triangle's interval; consecutive indices therefore fill a triangle, and the
@@ -222,8 +227,8 @@ def sample_components(
     share = density * comp_area / diag**2
     n = np.where(has_area, np.maximum(min_per_component, np.rint(share)), 0).astype(np.int64)
 
-    rng = np.random.default_rng(seed)
-    shift = rng.random((n_comp, 2))  # drawn for every component, so ids keep their rotation
+    ntri = np.bincount(model.tri_component, minlength=n_comp)
+    shift = _shifts(seed, ntri, n)
     s_comp, s_tri, s_uv = _hammersley_on_triangles(model.tri_component, tri_area, n, shift)
     root = np.sqrt(s_uv[:, 0])
     wb = root * (1.0 - s_uv[:, 1])
@@ -256,6 +261,30 @@ def sample_components(
         triangle=s_tri,
         diagonal=diag,
         warnings=warnings,
+    )
+
+
+def _mix(x: np.ndarray) -> np.ndarray:
+    """splitmix64's finaliser (Steele, Lea and Flood 2014), on uint64 arrays."""
+    with np.errstate(over="ignore"):
+        x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+        x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+        return x ^ (x >> np.uint64(31))
+
+
+def _shifts(seed: int, n_triangles: np.ndarray, n_samples: np.ndarray) -> np.ndarray:
+    """(C, 2) Cranley-Patterson offsets in [0, 1), from each component's own
+    triangle and sample counts: a component gets the same offset whatever its
+    id (the order of the file's nodes) and wherever it stands, and like parts
+    (mirror twins) get the same one."""
+    with np.errstate(over="ignore"):
+        key = _mix(np.uint64(seed) * np.uint64(0x9E3779B97F4A7C15) + n_triangles.astype(np.uint64))
+        key = _mix(key ^ n_samples.astype(np.uint64))
+        a = _mix(key)
+        b = _mix(a ^ np.uint64(0x632BE59BD9B4E019))
+    scale = 1.0 / float(2**53)
+    return np.stack([(a >> np.uint64(11)) * scale, (b >> np.uint64(11)) * scale], axis=1).astype(
+        np.float64
     )
 
 
