@@ -75,9 +75,9 @@ SYMMETRY_MIN_AREA: float = 0.5
 # character turned to face +X) only when the mirror plane across its
 # conventional front axis maps this much more of its surface onto twins than
 # the plane across its left-right axis (usdrig.motion.trees.model_facing). On
-# the 17 shared characters, all facing +Z, the conventional plane wins by 0.07
-# (the Knight: 0.649 against 0.579) to 1.0 of the area; the tank's hull scores
-# 0.999 across Z and 0.86 across X and keeps its facing too.
+# the 17 shared characters, all facing +Z, the conventional plane wins by 0.09
+# (the Barbarian: 0.727 against 0.633) to 0.85 of the area; the tank's hull
+# scores 0.999 across Z and 0.86 across X and keeps its facing too.
 FACING_PLANE_MARGIN: float = 0.25
 # Its feet then say which way it faces: the lowest FACING_FEET_BAND of its
 # height (the soles) reach further forward than the band above, up to 30 %,

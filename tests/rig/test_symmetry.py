@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from test_clustering import make_input
 
 from usdrig.rig.clustering import Criteria, collapse
@@ -69,6 +70,17 @@ def test_the_plane_moves_with_the_model() -> None:
         assert axis == 0 and abs(mid - float(np.asarray(shift)[0])) < 1e-9
         assert masks.tolist() == base.tolist()
     assert voted_planes(c, a, 0, 0.03)[0] == 0.0
+
+
+def test_a_model_mostly_on_its_plane_finds_it_off_the_origin() -> None:
+    # An engine's crank, pistons and block lie on its plane (each its own
+    # twin); one small pair of bolts mirrors across it. The plane is where the
+    # parts' own centres vote for it, 3.2 off the origin.
+    c = np.array([[3.2, 0, 0], [3.2, 1, 0], [3.2, 2, 0.5], [3.2, 3, 0], [2.7, 1, 1], [3.7, 1, 1]])
+    a = np.array([5.0, 4.0, 3.0, 2.0, 0.1, 0.1])
+    masks, axis, mid = sides_and_plane(c, a, diagonal=5.0)
+    assert axis == 0 and mid == pytest.approx(3.2)
+    assert masks.tolist() == [CENTRE] * 4 + [SIDE_A, SIDE_B]
 
 
 def test_asymmetric_model_has_no_plane() -> None:

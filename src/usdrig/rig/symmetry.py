@@ -174,10 +174,10 @@ def _best_plane(
 
 
 def voted_planes(
-    centroids: np.ndarray, areas: np.ndarray, axis: int, tol: float, count: int = 3
+    centroids: np.ndarray, areas: np.ndarray, axis: int, tol: float, count: int = 8
 ) -> list[float]:
     """Where along *axis* mirror planes map the most area of parts onto parts
-    of like area, heaviest first (at most *count*).
+    of like area, heaviest run first (at most *count* runs, two planes each).
 
     Every pair of parts of like area (SYMMETRY_AREA) whose centres agree
     across the axis within *tol*, and lie apart along it, votes with both
@@ -185,9 +185,11 @@ def voted_planes(
     area for a plane through its centre (a part on the plane is its own
     twin), so that a vote weighs what the plane's score counts. The votes are
     binned at *tol*; each of the heaviest runs of three bins (not overlapping)
-    gives a plane at the weighted median of its pair votes (of all its votes
-    if it has none): twins mirror exactly where the model was authored
-    symmetric, a part's own centre only as far as the part is symmetric.
+    gives planes at the weighted median of its pair votes (twins mirror
+    exactly where the model was authored symmetric) and at that of all its
+    votes (a part's own centre lies on the plane only as far as the part is
+    symmetric, but a model whose area is mostly on its plane has few pairs);
+    the caller scores them all.
     Unlike a fixed candidate (the file's origin), the planes move with the
     model: a character standing off the origin keeps its twins. Several,
     since a row of like parts (an engine's bolts) votes for planes between
@@ -220,8 +222,9 @@ def voted_planes(
         if not run[best] > 0:
             break
         near = np.abs(bins - best) <= 1
-        use = near & paired if (near & paired).any() else near
-        out.append(_weighted_median(mid[use], w[use]))
+        if (near & paired).any():
+            out.append(_weighted_median(mid[near & paired], w[near & paired]))
+        out.append(_weighted_median(mid[near], w[near]))
         run[max(best - 2, 0) : best + 3] = 0.0  # the next run shares no bin with this one
     return out
 
