@@ -353,6 +353,14 @@ def _parser_preview(sub: argparse._SubParsersAction) -> None:
         metavar="DIR",
         help="write one image per frame into DIR instead (DIR/<OUT stem>.0000<OUT ext>, ...)",
     )
+    p.add_argument(
+        "--facing",
+        choices=("auto", "+X", "-X", "+Y", "-Y", "+Z", "-Z"),
+        default="auto",
+        help="the axis of the stage the character faces, for the front view (default auto: "
+        "the Skeleton's usdrig:facing, which the main job records, else +Z for a Y-up "
+        "stage and -Y for a Z-up one)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress output")
     _add_read(p, usd=True)
 
@@ -854,6 +862,7 @@ def cmd_preview(args: argparse.Namespace) -> int:
         color=args.color,
         sequence=args.sequence,
         progress=con.progress,
+        facing=args.facing,
     )
     h, w = res.pixels.shape[:2]
     what = args.sequence if args.sequence is not None else args.out

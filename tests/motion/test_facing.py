@@ -205,3 +205,24 @@ def test_facing_the_up_axis_is_refused_in_one_line(inputs, tmp_path: Path) -> No
     assert len(lines) == 1 and "cannot face +Y" in lines[0], proc.stderr
     with pytest.raises(ValueError, match="facing"):
         api.Options(facing="forward")
+
+
+def test_the_stage_records_the_facing_and_the_preview_looks_at_the_front(
+    inputs, tmp_path: Path
+) -> None:
+    robot, walk = inputs
+    base, turned = tmp_path / "base.usda", tmp_path / "turned.usda"
+    api.rig(robot, walk, output=base)
+    glb = turned_glb(robot, turn(90), tmp_path / "robot_90.glb")
+    api.rig(glb, walk, output=turned, options=api.Options(facing="+X"))
+    for path, expect in ((base, "+Z"), (turned, "+X")):
+        stage = Usd.Stage.Open(str(path))
+        skel = next(p for p in stage.Traverse() if p.IsA(UsdSkel.Skeleton))
+        assert skel.GetAttribute("usdrig:facing").Get() == expect
+    # The turned model's sheet is the original's: the views turn with its front.
+    a = api.preview(base, frames=3, size=96).pixels.astype(np.float64)
+    b = api.preview(turned, frames=3, size=96).pixels.astype(np.float64)
+    assert a.shape == b.shape and np.abs(a - b).mean() < 1e-4  # pixels in [0, 1]
+    # Told the file's convention instead, the front view sees the turned model's side.
+    c = api.preview(turned, frames=3, size=96, facing="+Z").pixels.astype(np.float64)
+    assert np.abs(a - c).mean() > 0.01

@@ -31,6 +31,8 @@ class RigAnimation:
     scales: np.ndarray  # (F, K, 3) float
     fps: float  # frames per second
     source_joints: tuple[str, ...] = ()  # (K,) source joint driving each joint, "" = none
+    # The axis of the model's file its front faces ("+X", "-Z", ...), "" = not known.
+    facing: str = ""
 
     def __post_init__(self) -> None:
         t, r, s = self.translations, self.rotations, self.scales

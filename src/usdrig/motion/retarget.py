@@ -45,7 +45,7 @@ clip), with ``root_motion``:
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -276,6 +276,7 @@ def retarget(
         # the clip's neither float the model nor sink it.
         w_pos[:, :, 1] += _ground_correction(rig_frame_, w_rot, w_pos, pos, ends, scale)[None]
     anim = _to_local(rig, rig_frame_.to_canonical, w_rot, w_pos, motion.fps, mapping)
+    anim = replace(anim, facing=rig_frame_.facing)
     return RetargetResult(
         anim,
         np.moveaxis(w_rot, 0, 1),

@@ -110,8 +110,13 @@ def preview_stage(
     color: str = "joints",
     sequence: str | os.PathLike[str] | None = None,
     progress: Callable[[str], None] | None = None,
+    facing: str = "auto",
 ) -> PreviewResult:
     """Draw *stage* posed at *frames* time codes spread over its range (or at *times*).
+
+    The views look at the character's front (*facing*: the axis of the stage it
+    faces, or "auto": its Skeleton's ``usdrig:facing``, else the convention of
+    the stage's up axis, +Z or -Y).
 
     *frames* defaults to :data:`DEFAULT_FRAMES` for a sheet and to every whole
     time code of the range for a sequence; a stage without a time range shows
@@ -142,7 +147,7 @@ def preview_stage(
     n = frames if frames is not None else (None if sequence is not None else DEFAULT_FRAMES)
     shown = stage_times(st, n, wanted)
     say(f"posing {len(shown)} frame{'s' if len(shown) != 1 else ''} of {source}")
-    posed = pose_stage(st, shown, color=color, skeleton=skeleton)
+    posed = pose_stage(st, shown, color=color, skeleton=skeleton, facing=facing)
     say(f"drawing {posed.triangles} triangles x {len(shown)} frames x {len(view_list)} views")
     fr = framing(posed.frames, view_list, width, height)
     names = tuple(v.name for v in view_list)

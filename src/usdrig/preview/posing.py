@@ -28,10 +28,12 @@ from dataclasses import dataclass
 import numpy as np
 from pxr import Usd, UsdGeom, UsdSkel
 
+from usdrig.core.facing import FACINGS, default_facing, model_to_canonical
 from usdrig.errors import InputError
 from usdrig.io.usd_look import display_colors
 from usdrig.io.usd_mesh import triangulate
 from usdrig.preview.sheet import Frame, Markers, Segments, palette
+from usdrig.usd.schema import FACING
 
 __all__ = ["COLOR_MODES", "PosedStage", "pose_stage", "stage_times"]
 
@@ -96,10 +98,35 @@ def stage_times(
     return [float(t) for t in spread]
 
 
-def _to_y_up(stage: Usd.Stage) -> np.ndarray:
-    if UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z:
-        return np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
-    return np.eye(3)
+def stage_facing(stage: Usd.Stage) -> str:
+    """The axis the stage's character faces: the first Skeleton's ``usdrig:facing``
+    (the main job records the facing it animated the model with), else the
+    convention of the stage's up axis (+Z for Y up, -Y for Z up)."""
+    for prim in stage.Traverse(Usd.TraverseInstanceProxies()):
+        if prim.IsA(UsdSkel.Skeleton):
+            attr = prim.GetAttribute(FACING)
+            value = attr.Get() if attr and attr.HasAuthoredValue() else None
+            if value and str(value) in FACINGS[1:]:
+                return str(value)
+    return default_facing(_up_axis(stage))
+
+
+def _up_axis(stage: Usd.Stage) -> str:
+    return "Z" if UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z else "Y"
+
+
+def _to_view_frame(stage: Usd.Stage, facing: str) -> np.ndarray:
+    """(3, 3) stage -> the views' frame: Y up, the character's front towards +Z."""
+    if facing not in FACINGS:
+        raise InputError(f"unknown --facing {facing!r}", hint=f"choose {', '.join(FACINGS)}")
+    up = _up_axis(stage)
+    face = stage_facing(stage) if facing == "auto" else facing
+    try:
+        return model_to_canonical(up, face)
+    except ValueError as exc:
+        raise InputError(
+            str(exc), file=stage.GetRootLayer().identifier, hint="give a horizontal axis, or auto"
+        ) from exc
 
 
 def _rows(points: object, m: np.ndarray) -> np.ndarray:
@@ -193,8 +220,11 @@ def pose_stage(
     times: list[float | None],
     color: str = "joints",
     skeleton: bool = False,
+    facing: str = "auto",
 ) -> PosedStage:
-    """Every visible Mesh of *stage* posed at each of *times* (None: default time), Y up."""
+    """Every visible Mesh of *stage* posed at each of *times* (None: default time),
+    Y up, turned so that the character's front (*facing*, an axis of the stage, or
+    "auto": :func:`stage_facing`) looks towards +Z, where the front view is."""
     if color not in COLOR_MODES:
         raise InputError(f"unknown --color {color!r}", hint=f"choose {', '.join(COLOR_MODES)}")
     meshes, skels = _meshes(stage, color)
@@ -204,7 +234,7 @@ def pose_stage(
             file=stage.GetRootLayer().identifier,
             hint="preview draws Mesh prims; give a stage that has some (a rig usdrig wrote, say)",
         )
-    up = _to_y_up(stage)
+    up = _to_view_frame(stage, facing)
     frames: list[Frame] = []
     for t in times:
         time = Usd.TimeCode.Default() if t is None else Usd.TimeCode(t)

@@ -481,7 +481,10 @@ def author_rig_animation(
     usdskel.bind_animation(skel, anim_path)
     if animation.source_joints:
         schema.author_source_joints(
-            stage.GetEditTarget().GetLayer(), str(skel_path), animation.source_joints
+            stage.GetEditTarget().GetLayer(),
+            str(skel_path),
+            animation.source_joints,
+            animation.facing,
         )
     return anim_path
 

@@ -13,7 +13,10 @@ by hand: the usd-core wheel has no ``usdGenSchema``):
     output was made as it would make it now).
 ``UsdrigSkeletonMappingAPI``, on a Skeleton only
     ``uniform token[] usdrig:sourceJoints``: parallel to ``joints``, the source
-    joint that drives each joint ("" where none does).
+    joint that drives each joint ("" where none does); ``uniform token
+    usdrig:facing``: the axis of the stage the character's front faces
+    (``+X``, ``-Z``, ...: the main job's facing), so that a viewer (``usdrig
+    preview``) can look at its front.
 
 Decisions
 ---------
@@ -89,6 +92,7 @@ COMPONENT_COUNT = "usdrig:componentCount"
 CONTACT_EPSILON = "usdrig:contactEpsilon"
 OPTIONS = "usdrig:options"
 SOURCE_JOINTS = "usdrig:sourceJoints"
+FACING = "usdrig:facing"
 
 # Every property of each schema: name -> Sdf value type name. All are uniform
 # (provenance does not change over time). generatedSchema.usda must say the
@@ -103,7 +107,7 @@ PROPERTIES: dict[str, dict[str, str]] = {
         SOURCE_MOTION: "string",
         VERSION: "string",
     },
-    MAPPING_API: {SOURCE_JOINTS: "token[]"},
+    MAPPING_API: {FACING: "token", SOURCE_JOINTS: "token[]"},
 }
 
 # The package folder of the plugin (plugInfo.json, generatedSchema.usda).
@@ -284,21 +288,29 @@ def author_provenance(layer: Sdf.Layer, prim_path: str, provenance: Provenance) 
 
 
 def author_source_joints(
-    layer: Sdf.Layer, skeleton_path: str, source_joints: tuple[str, ...] | list[str]
+    layer: Sdf.Layer,
+    skeleton_path: str,
+    source_joints: tuple[str, ...] | list[str],
+    facing: str = "",
 ) -> None:
-    """Apply ``UsdrigSkeletonMappingAPI`` to a Skeleton spec and set ``usdrig:sourceJoints``.
+    """Apply ``UsdrigSkeletonMappingAPI`` to a Skeleton spec and set ``usdrig:sourceJoints``
+    (and ``usdrig:facing`` when *facing* is given).
 
     Parameters
     ----------
     source_joints : (K,) str
         Per joint of the Skeleton, in the order of its ``joints``, the source
         joint that drives it, "" where none does.
+    facing : str
+        The axis of the stage the character's front faces ("+X", "-Z", ...).
     """
     from pxr import Sdf, Vt
 
     spec = layer.GetPrimAtPath(skeleton_path) or Sdf.CreatePrimInLayer(layer, skeleton_path)
     _apply(spec, MAPPING_API)
     _set(spec, MAPPING_API, SOURCE_JOINTS, Vt.TokenArray(list(source_joints)))
+    if facing:
+        _set(spec, MAPPING_API, FACING, facing)
 
 
 def read_provenance(prim: Usd.Prim) -> Provenance | None:
