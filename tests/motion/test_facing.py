@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import subprocess
 import sys
@@ -226,3 +227,18 @@ def test_the_stage_records_the_facing_and_the_preview_looks_at_the_front(
     # Told the file's convention instead, the front view sees the turned model's side.
     c = api.preview(turned, frames=3, size=96, facing="+Z").pixels.astype(np.float64)
     assert np.abs(a - c).mean() > 0.01
+
+
+def test_inspect_says_which_way_the_model_faces(shared_data: Path, tmp_path: Path) -> None:
+    george = shared_data / "meshes" / "quaternius-mech" / "George.glb"
+    glb = turned_glb(george, turn(-90), tmp_path / "george.glb")
+    for path, expect in ((george, ("+Z", "convention")), (glb, ("-X", "mirror plane and feet"))):
+        proc = subprocess.run(
+            [sys.executable, "-m", "usdrig", "inspect", str(path), "--json"],
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
+        assert proc.returncode == 0, proc.stderr
+        rep = json.loads(proc.stdout)
+        assert (rep["facing"]["axis"], rep["facing"]["from"]) == expect

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from usdrig import tolerances
-from usdrig.core.facing import FACINGS, default_facing, model_to_canonical
+from usdrig.core.facing import FACINGS, default_facing, model_facing, model_to_canonical
 from usdrig.io.clip import Motion
 from usdrig.motion.frame import MotionFrame, frames_positions, joint_side
 from usdrig.motion.kinematics import rest_world_positions
@@ -83,57 +83,6 @@ class MapTree:
     @property
     def n(self) -> int:
         return len(self.names)
-
-
-def model_facing(
-    points: np.ndarray,
-    triangles: np.ndarray,
-    up_axis: str,
-    scores: np.ndarray,
-) -> tuple[str, str]:
-    """Which way a model faces when nobody said: (facing, how it was decided).
-
-    A character's mirror plane runs through its front and back, so it lies
-    across its left-right axis. The file's convention (:func:`default_facing`)
-    is kept unless the plane across the conventional front axis maps at least
-    :data:`~usdrig.tolerances.FACING_PLANE_MARGIN` more of the surface onto
-    twins than the plane across the conventional left-right axis: the model
-    then faces along its other horizontal axis, and its feet say which way (a
-    foot reaches further forward than the shin above it: the area-weighted
-    mean of the lowest :data:`~usdrig.tolerances.FACING_FEET_BAND` of the
-    height against the band above it, up to 0.3), +X or -X (+Y or -Y) when
-    they do not.
-
-    *scores*: :func:`usdrig.rig.symmetry.plane_scores` of the model's parts.
-    """
-    conv = default_facing(up_axis)
-    m = model_to_canonical(up_axis, conv)
-    side_axis = int(np.argmax(np.abs(m[0])))  # the conventional left-right axis
-    front_axis = int(np.argmax(np.abs(m[2])))
-    if not scores[front_axis] >= scores[side_axis] + tolerances.FACING_PLANE_MARGIN:
-        return conv, "convention"
-    # The model faces along its conventional left-right axis: which way?
-    tri = np.asarray(triangles)
-    if tri.shape[0] == 0:
-        return "+" + "XYZ"[side_axis], "mirror plane"
-    a, b, c = points[tri[:, 0]], points[tri[:, 1]], points[tri[:, 2]]
-    area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
-    cen = (a + b + c) / 3.0
-    height = cen @ m[1]
-    lo, hi = float(height.min()), float(height.max())
-    rel = (height - lo) / ((hi - lo) or 1.0)
-    along = cen[:, side_axis]
-    feet = rel < tolerances.FACING_FEET_BAND
-    shins = (rel >= tolerances.FACING_FEET_BAND) & (rel < 0.3)
-    lean = 0.0
-    if area[feet].sum() > 0 and area[shins].sum() > 0:
-        lean = float(np.average(along[feet], weights=area[feet])) - float(
-            np.average(along[shins], weights=area[shins])
-        )
-    name = "XYZ"[side_axis]
-    if abs(lean) < tolerances.FACING_FEET_LEAN * (hi - lo):
-        return "+" + name, "mirror plane; its feet do not tell its front from its back"
-    return ("-" if lean < 0 else "+") + name, "mirror plane and feet"
 
 
 @dataclass(frozen=True)

@@ -6,9 +6,12 @@ import os
 
 import numpy as np
 
+from usdrig.core.facing import model_facing
 from usdrig.io import load_scene
 from usdrig.io.options import DEFAULT_READ, ReadOptions
 from usdrig.rig.components import split
+from usdrig.rig.sampling import sample_components
+from usdrig.rig.symmetry import mirror_plane_scores
 
 
 def inspect_model(
@@ -22,7 +25,9 @@ def inspect_model(
 
     Keys always present: ``file``, ``format``, ``up_axis``, ``meters_per_unit``,
     ``triangles``, ``points``, ``components``, ``component_mode``, ``prims``,
-    ``bbox_min``, ``bbox_max``, ``bbox_size``, ``warnings``, plus whatever the
+    ``bbox_min``, ``bbox_max``, ``bbox_size``, ``facing`` (the axis the main job
+    takes the model to face and why, :func:`usdrig.core.facing.model_facing`),
+    ``warnings``, plus whatever the
     reader reports about meshes, skins and animations already in the file
     (under ``file_contents``). With *graph*, ``graph`` holds the contact graph's
     nodes, contact and proximity edges and pieces before repair. *read*: where the
@@ -53,11 +58,18 @@ def inspect_model(
         "file_contents": dict(sorted(scene.info.items())),
         "warnings": list(scene.warnings),
     }
+    # Which way the main job will take the model to face (usdrig.core.facing.model_facing).
+    samples = sample_components(model)
+    facing, how = "", ""
+    if scene.triangles.shape[0]:
+        diagonal = float(np.linalg.norm(hi - lo)) or 1.0
+        scores = mirror_plane_scores(samples.centroid, samples.area, diagonal)[2]
+        facing, how = model_facing(scene.points, scene.triangles, scene.up_axis, scores)
+    rep["facing"] = {"axis": facing, "from": how}
     if graph:
         from usdrig.rig.contact import contact_graph, graph_report
-        from usdrig.rig.sampling import sample_components
 
-        g = contact_graph(model, sample_components(model))
+        g = contact_graph(model, samples)
         rep["graph"] = graph_report(g)
         rep["warnings"].extend(g.warnings)
     return rep
@@ -80,6 +92,8 @@ def format_report(rep: dict) -> str:
         "  bbox            min " + _vec(rep["bbox_min"]) + "  max " + _vec(rep["bbox_max"]),
         "  size            " + _vec(rep["bbox_size"]),
     ]
+    if rep.get("facing", {}).get("axis"):
+        lines.append(f"  faces           {rep['facing']['axis']} ({rep['facing']['from']})")
     width = max([15, *map(len, rep["file_contents"])])
     for k, v in rep["file_contents"].items():
         lines.append(f"  {k:<{width}} {v}")
