@@ -85,7 +85,11 @@ FACING_PLANE_MARGIN: float = 0.25
 # characters as they stand (facing +Z): 13 lean forward by 0.025 to 0.143 of
 # their height; the Quaternius platformer character (0.0), Enemy_Large
 # (-0.008) and the flying robot (-0.015, it has no feet) do not tell, and the
-# Bee leans back (-0.05: its sting hangs lower than its feet).
+# Bee leans back (-0.05: its sting hangs lower than its feet). Sideways
+# (along X) they lean by at most 0.0021 of the height but for the Kenney
+# platformer character (0.019), so feet leaning sideways by FACING_FEET_LEAN
+# and forward by at most half as much also turn a model whose plane across
+# its conventional front axis maps more than the other, short of the margin.
 FACING_FEET_BAND: float = 0.05
 FACING_FEET_LEAN: float = 0.02
 

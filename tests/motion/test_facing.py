@@ -120,7 +120,10 @@ def figure(foot_reach: float) -> tuple[np.ndarray, np.ndarray]:
     ("scores", "reach", "expect", "how"),
     [
         ((1.0, 0.0, 0.9), 0.2, "+Z", "convention"),  # the plane across X wins: as glTF says
-        ((0.8, 0.0, 1.0), 0.2, "+Z", "convention"),  # across Z, but not by the margin
+        # across Z, but not by the margin: the feet, leaning along X, decide
+        ((0.8, 0.0, 1.0), 0.2, "+X", "feet, with the mirror plane"),
+        ((0.8, 0.0, 1.0), -0.2, "-X", "feet, with the mirror plane"),
+        ((0.8, 0.0, 1.0), 0.0, "+Z", "convention"),  # ... and feet that do not lean
         ((0.5, 0.0, 1.0), 0.2, "+X", "mirror plane and feet"),
         ((0.5, 0.0, 1.0), -0.2, "-X", "mirror plane and feet"),
         ((0.5, 0.0, 1.0), 0.0, "+X", "mirror plane; its feet do not tell its front from its back"),
@@ -131,6 +134,14 @@ def test_the_mirror_plane_says_along_which_axis_and_the_feet_which_way(
 ) -> None:
     pts, tris = figure(reach)
     assert model_facing(pts, tris, "Y", np.array(scores)) == (expect, how)
+
+
+def test_feet_leaning_forward_on_the_conventions_axis_keep_it() -> None:
+    # The same figure facing +Z, with planes that would let the feet decide:
+    # its feet lean along Z, not X, so it keeps the convention.
+    pts, tris = figure(0.2)
+    pts = pts @ turn(-90)[:3, :3].T
+    assert model_facing(pts, tris, "Y", np.array([0.8, 0.0, 1.0])) == ("+Z", "convention")
 
 
 def test_a_z_up_figure_faces_minus_y_or_along_x() -> None:

@@ -55,43 +55,66 @@ def model_facing(
     """Which way a model faces when nobody said: (facing, how it was decided).
 
     A character's mirror plane runs through its front and back, so it lies
-    across its left-right axis. The file's convention (:func:`default_facing`)
-    is kept unless the plane across the conventional front axis maps at least
-    :data:`~usdrig.tolerances.FACING_PLANE_MARGIN` more of the surface onto
-    twins than the plane across the conventional left-right axis: the model
-    then faces along its other horizontal axis, and its feet say which way (a
-    foot reaches further forward than the shin above it: the area-weighted
-    mean of the lowest :data:`~usdrig.tolerances.FACING_FEET_BAND` of the
-    height against the band above it, up to 0.3), +X or -X (+Y or -Y) when
-    they do not.
+    across its left-right axis; and its feet reach further forward than the
+    shins above them (the area-weighted mean of the lowest
+    :data:`~usdrig.tolerances.FACING_FEET_BAND` of the height against the band
+    above it, up to 0.3), while its left and right feet lean alike and cancel.
+    The file's convention (:func:`default_facing`) is kept unless
 
-    *scores*: :func:`usdrig.rig.symmetry.plane_scores` of the model's parts.
+    - the plane across the conventional front axis maps at least
+      :data:`~usdrig.tolerances.FACING_PLANE_MARGIN` more of the surface onto
+      twins than the plane across the conventional left-right axis: the model
+      faces along that left-right axis, the way its feet lean (+X, or +Y for a
+      Z-up model, when they lean by less than
+      :data:`~usdrig.tolerances.FACING_FEET_LEAN` of the height); or
+    - that plane maps more than the other, though not by the margin, and the
+      feet say so too: they lean along the left-right axis by at least
+      FACING_FEET_LEAN of the height, and along the front axis by at most half
+      as much (a model facing the convention's way has symmetric feet on its
+      left-right axis, so they cannot lean along it).
+
+    *scores*: the mirror plane scores of the model's parts per axis
+    (:func:`usdrig.rig.symmetry.mirror_plane_scores`).
     """
     conv = default_facing(up_axis)
     m = model_to_canonical(up_axis, conv)
     side_axis = int(np.argmax(np.abs(m[0])))  # the conventional left-right axis
     front_axis = int(np.argmax(np.abs(m[2])))
-    if not scores[front_axis] >= scores[side_axis] + tolerances.FACING_PLANE_MARGIN:
+    name = "XYZ"[side_axis]
+    by_plane = scores[front_axis] >= scores[side_axis] + tolerances.FACING_PLANE_MARGIN
+    if not scores[front_axis] > scores[side_axis]:
         return conv, "convention"
-    # The model faces along its conventional left-right axis: which way?
+    side, front, height = _feet_lean(points, triangles, m, side_axis, front_axis)
+    leans = abs(side) >= tolerances.FACING_FEET_LEAN * height
+    if by_plane:
+        if not leans:
+            return "+" + name, "mirror plane; its feet do not tell its front from its back"
+        return ("-" if side < 0 else "+") + name, "mirror plane and feet"
+    if leans and abs(front) <= 0.5 * abs(side):
+        return ("-" if side < 0 else "+") + name, "feet, with the mirror plane"
+    return conv, "convention"
+
+
+def _feet_lean(
+    points: np.ndarray, triangles: np.ndarray, m: np.ndarray, side_axis: int, front_axis: int
+) -> tuple[float, float, float]:
+    """How far the feet reach past the shins along the two horizontal axes, and the height."""
     tri = np.asarray(triangles)
     if tri.shape[0] == 0:
-        return "+" + "XYZ"[side_axis], "mirror plane"
+        return 0.0, 0.0, 1.0
     a, b, c = points[tri[:, 0]], points[tri[:, 1]], points[tri[:, 2]]
     area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
     cen = (a + b + c) / 3.0
-    height = cen @ m[1]
-    lo, hi = float(height.min()), float(height.max())
-    rel = (height - lo) / ((hi - lo) or 1.0)
-    along = cen[:, side_axis]
+    up = cen @ m[1]
+    lo, hi = float(up.min()), float(up.max())
+    rel = (up - lo) / ((hi - lo) or 1.0)
     feet = rel < tolerances.FACING_FEET_BAND
     shins = (rel >= tolerances.FACING_FEET_BAND) & (rel < 0.3)
-    lean = 0.0
-    if area[feet].sum() > 0 and area[shins].sum() > 0:
-        lean = float(np.average(along[feet], weights=area[feet])) - float(
-            np.average(along[shins], weights=area[shins])
-        )
-    name = "XYZ"[side_axis]
-    if abs(lean) < tolerances.FACING_FEET_LEAN * (hi - lo):
-        return "+" + name, "mirror plane; its feet do not tell its front from its back"
-    return ("-" if lean < 0 else "+") + name, "mirror plane and feet"
+    if not (area[feet].sum() > 0 and area[shins].sum() > 0):
+        return 0.0, 0.0, (hi - lo) or 1.0
+    lean = [
+        float(np.average(cen[feet, k], weights=area[feet]))
+        - float(np.average(cen[shins, k], weights=area[shins]))
+        for k in (side_axis, front_axis)
+    ]
+    return lean[0], lean[1], (hi - lo) or 1.0
