@@ -133,7 +133,7 @@ def animate(
     """Map *motion* onto the rig of *details* and retarget it.
 
     *facing*: which way the model's front faces, a signed axis of its file, or
-    "auto" (:func:`usdrig.motion.trees.model_facing`: the file's convention
+    "auto" (:func:`usdrig.core.facing.model_facing`: the file's convention
     unless its mirror plane says it faces along another axis).
 
     Raises
