@@ -20,6 +20,7 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -199,6 +200,29 @@ def gltf_errors(report: dict) -> list[str]:
         for m in report["issues"]["messages"]
         if m["severity"] == 0
     ]
+
+
+def wrapped_glb(src: Path, matrix, out: Path, reverse: bool = False) -> Path:
+    """*src* with its scene's root nodes under one new node carrying *matrix*
+    (4x4, column vectors); with *reverse*, every node's children, the scene's
+    nodes and every mesh's primitives listed in reverse order (another
+    exporter's order). The file is otherwise unchanged."""
+    from pygltflib import GLTF2, Node
+
+    g = GLTF2().load(str(src))
+    scene = g.scenes[g.scene or 0]
+    if reverse:
+        for node in g.nodes:
+            if node.children:
+                node.children = list(reversed(node.children))
+        for mesh in g.meshes:
+            mesh.primitives = list(reversed(mesh.primitives))
+        scene.nodes = list(reversed(scene.nodes))
+    m = [float(v) for v in np.asarray(matrix, float).T.ravel()]
+    g.nodes.append(Node(name="wrapped", matrix=m, children=scene.nodes))
+    scene.nodes = [len(g.nodes) - 1]
+    g.save_binary(str(out))
+    return out
 
 
 def load_benchmark(name: str):

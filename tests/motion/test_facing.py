@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from pxr import Usd, UsdSkel
-from pygltflib import GLTF2, Node
 
+from conftest import wrapped_glb
 from usdrig import api, demo
 from usdrig.motion.trees import FACINGS, default_facing, model_facing, model_to_canonical
 
@@ -27,14 +27,7 @@ def turn(deg: float) -> np.ndarray:
 
 def turned_glb(src: Path, matrix: np.ndarray, out: Path) -> Path:
     """*src* with its scene's root nodes under one node carrying *matrix*."""
-    g = GLTF2().load(str(src))
-    scene = g.scenes[g.scene or 0]
-    g.nodes.append(
-        Node(name="turn", matrix=[float(v) for v in matrix.T.ravel()], children=scene.nodes)
-    )
-    scene.nodes = [len(g.nodes) - 1]
-    g.save_binary(str(out))
-    return out
+    return wrapped_glb(src, matrix, out)
 
 
 @pytest.fixture(scope="module")
