@@ -76,15 +76,26 @@ FIGURES = (
 )
 
 
-def transformed_glb(src: Path, matrix: np.ndarray, out: Path) -> None:
-    """Write *src* with its scene's root nodes under one new node of *matrix*."""
+def transformed_glb(src: Path, matrix: np.ndarray, out: Path, reverse: bool = False) -> Path:
+    """Write *src* with its scene's root nodes under one new node of *matrix* (4x4,
+    column vectors); with *reverse*, every node's children, the scene's nodes and
+    every mesh's primitives listed in reverse order (another exporter's order).
+    The file is otherwise unchanged. The tests share this (tests/conftest.py)."""
     g = GLTF2().load(str(src))
     scene = g.scenes[g.scene or 0]
+    if reverse:
+        for node in g.nodes:
+            if node.children:
+                node.children = list(reversed(node.children))
+        for mesh in g.meshes:
+            mesh.primitives = list(reversed(mesh.primitives))
+        scene.nodes = list(reversed(scene.nodes))
     g.nodes.append(
         Node(name="variant", matrix=[float(v) for v in matrix.T.ravel()], children=scene.nodes)
     )
     scene.nodes = [len(g.nodes) - 1]
     g.save_binary(str(out))
+    return out
 
 
 def transformed_gt(src: Path, matrix: np.ndarray, out: Path) -> None:

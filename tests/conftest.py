@@ -203,32 +203,19 @@ def gltf_errors(report: dict) -> list[str]:
 
 
 def wrapped_glb(src: Path, matrix, out: Path, reverse: bool = False) -> Path:
-    """*src* with its scene's root nodes under one new node carrying *matrix*
-    (4x4, column vectors); with *reverse*, every node's children, the scene's
-    nodes and every mesh's primitives listed in reverse order (another
-    exporter's order). The file is otherwise unchanged."""
-    from pygltflib import GLTF2, Node
-
-    g = GLTF2().load(str(src))
-    scene = g.scenes[g.scene or 0]
-    if reverse:
-        for node in g.nodes:
-            if node.children:
-                node.children = list(reversed(node.children))
-        for mesh in g.meshes:
-            mesh.primitives = list(reversed(mesh.primitives))
-        scene.nodes = list(reversed(scene.nodes))
-    m = [float(v) for v in np.asarray(matrix, float).T.ravel()]
-    g.nodes.append(Node(name="wrapped", matrix=m, children=scene.nodes))
-    scene.nodes = [len(g.nodes) - 1]
-    g.save_binary(str(out))
-    return out
+    """*src* turned, moved or reordered (``benchmarks/quality_variants.py: transformed_glb``)."""
+    return load_benchmark("quality_variants").transformed_glb(
+        src, np.asarray(matrix, float), out, reverse
+    )
 
 
 def load_benchmark(name: str):
     """A module of ``benchmarks/`` (its synthetic model generators are shared with tests)."""
     import importlib.util
 
+    folder = str(ROOT / "benchmarks")
+    if folder not in sys.path:  # the benchmarks import one another (benchdata, quality_rig)
+        sys.path.append(folder)
     spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)

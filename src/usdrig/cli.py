@@ -181,6 +181,15 @@ def _positive_int(text: str) -> int:
     return v
 
 
+# usdrig.core.facing.FACINGS, spelled out so that the command line starts without
+# numpy (tests/motion/test_facing.py checks they agree).
+FACING_CHOICES = ("auto", "+X", "-X", "+Y", "-Y", "+Z", "-Z")
+
+
+def _add_facing(p: argparse.ArgumentParser, help_text: str) -> None:
+    p.add_argument("--facing", choices=FACING_CHOICES, default="auto", help=help_text)
+
+
 def _add_epsilon(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--epsilon",
@@ -353,11 +362,9 @@ def _parser_preview(sub: argparse._SubParsersAction) -> None:
         metavar="DIR",
         help="write one image per frame into DIR instead (DIR/<OUT stem>.0000<OUT ext>, ...)",
     )
-    p.add_argument(
-        "--facing",
-        choices=("auto", "+X", "-X", "+Y", "-Y", "+Z", "-Z"),
-        default="auto",
-        help="the axis of the stage the character faces, for the front view (default auto: "
+    _add_facing(
+        p,
+        "the axis of the stage the character faces, for the front view (default auto: "
         "the Skeleton's usdrig:facing, which the main job records, else +Z for a Y-up "
         "stage and -Y for a Z-up one)",
     )
@@ -753,13 +760,11 @@ def _add_motion_options(p: argparse.ArgumentParser) -> None:
         default="auto",
         help="up axis of the clip (default auto: detected from the skeleton, Y if unsure)",
     )
-    p.add_argument(
-        "--facing",
-        choices=("auto", "+X", "-X", "+Y", "-Y", "+Z", "-Z"),
-        default="auto",
-        help="the axis of the model's file its front faces (default auto: the format's "
+    _add_facing(
+        p,
+        "the axis of the model's file its front faces (default auto: the format's "
         "convention, +Z for glTF and Y-up USD, -Y for Z-up USD, unless the model's mirror "
-        "plane says it faces along its other horizontal axis)",
+        "plane and feet say it faces along its other horizontal axis)",
     )
     p.add_argument(
         "--joint-limits",

@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 from pxr import Usd, UsdSkel
 
-from conftest import wrapped_glb
+from conftest import load_benchmark, wrapped_glb
 from usdrig import api, demo
+from usdrig.cli import FACING_CHOICES
 from usdrig.motion.trees import FACINGS, default_facing, model_facing, model_to_canonical
 
 
@@ -23,11 +24,6 @@ def turn(deg: float) -> np.ndarray:
     m = np.eye(4)
     m[0, 0], m[0, 2], m[2, 0], m[2, 2] = c, s, -s, c
     return m
-
-
-def turned_glb(src: Path, matrix: np.ndarray, out: Path) -> Path:
-    """*src* with its scene's root nodes under one node carrying *matrix*."""
-    return wrapped_glb(src, matrix, out)
 
 
 @pytest.fixture(scope="module")
@@ -64,6 +60,10 @@ def test_model_to_canonical_turns_front_to_z_and_up_to_y(up: str, facing: str) -
     assert np.allclose(m @ front, [0, 0, 1]) and np.allclose(m @ upv, [0, 1, 0])
 
 
+def test_the_command_line_offers_every_facing() -> None:
+    assert FACING_CHOICES == FACINGS
+
+
 def test_the_conventions() -> None:
     # glTF's front is +Z; a Z-up stage's front is -Y (as before: +Y became -Z)
     assert default_facing("Y") == "+Z" and default_facing("Z") == "-Y"
@@ -73,28 +73,10 @@ def test_the_conventions() -> None:
 
 def boxes(parts: list[tuple[tuple[float, float, float], tuple[float, float, float]]]):
     """Points and triangles of axis-aligned boxes (size, centre)."""
-    pts, tris = [], []
-    for size, centre in parts:
-        corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
-        base = len(pts) * 8
-        pts.append(0.5 * corners * np.array(size) + np.array(centre))
-        # 12 triangles over the 8 corners (orientation does not matter here)
-        faces = [
-            (0, 1, 3),
-            (0, 3, 2),
-            (4, 6, 7),
-            (4, 7, 5),
-            (0, 4, 5),
-            (0, 5, 1),
-            (2, 3, 7),
-            (2, 7, 6),
-            (0, 2, 6),
-            (0, 6, 4),
-            (1, 5, 7),
-            (1, 7, 3),
-        ]
-        tris.extend([(base + i, base + j, base + k) for i, j, k in faces])
-    return np.concatenate(pts), np.array(tris, np.int64)
+    size = np.array([p[0] for p in parts], float)
+    centre = np.array([p[1] for p in parts], float)
+    scene = load_benchmark("bench_contact").boxes_model(centre - size / 2, centre + size / 2).scene
+    return scene.points, scene.triangles
 
 
 def figure(foot_reach: float) -> tuple[np.ndarray, np.ndarray]:
@@ -154,7 +136,7 @@ def test_a_turned_model_walks_as_the_original_turned(inputs, tmp_path: Path) -> 
     ref = joint_world(tmp_path / "base.usdc", times)
     for deg, facing in ((90, "+X"), (-90, "-X"), (180, "-Z")):
         m = turn(deg)
-        glb = turned_glb(robot, m, tmp_path / f"robot_{deg}.glb")
+        glb = wrapped_glb(robot, m, tmp_path / f"robot_{deg}.glb")
         out = tmp_path / f"turned_{deg}.usdc"
         res = api.rig(glb, walk, output=out, options=api.Options(facing=facing))
         assert res.animated is not None and res.animated.rig_frame.facing_source == "given"
@@ -173,7 +155,7 @@ def test_a_turned_character_is_found_turned(
     george = shared_data / "meshes" / "quaternius-mech" / "George.glb"
     walk = shared_data / "motion" / "clips" / "cmu_12_01_walk.bvh"
     base = api.rig(george, walk)
-    res = api.rig(turned_glb(george, turn(deg), tmp_path / "george.glb"), walk)
+    res = api.rig(wrapped_glb(george, turn(deg), tmp_path / "george.glb"), walk)
     assert res.animated is not None
     assert res.animated.rig_frame.facing == expect
     assert res.animated.rig_frame.facing_source == "mirror plane and feet"
@@ -186,7 +168,7 @@ def test_a_half_turned_model_without_facing_swaps_its_sides(inputs, tmp_path: Pa
     # left limbs then take the clip's right ones, which --facing -Z undoes (above).
     robot, walk = inputs
     base = api.rig(robot, walk)
-    glb = turned_glb(robot, turn(180), tmp_path / "robot_180.glb")
+    glb = wrapped_glb(robot, turn(180), tmp_path / "robot_180.glb")
     res = api.rig(glb, walk)
     swapped = [
         s.replace("Left", "#").replace("Right", "Left").replace("#", "Right")
@@ -218,7 +200,7 @@ def test_the_stage_records_the_facing_and_the_preview_looks_at_the_front(
     robot, walk = inputs
     base, turned = tmp_path / "base.usda", tmp_path / "turned.usda"
     api.rig(robot, walk, output=base)
-    glb = turned_glb(robot, turn(90), tmp_path / "robot_90.glb")
+    glb = wrapped_glb(robot, turn(90), tmp_path / "robot_90.glb")
     api.rig(glb, walk, output=turned, options=api.Options(facing="+X"))
     for path, expect in ((base, "+Z"), (turned, "+X")):
         stage = Usd.Stage.Open(str(path))
@@ -235,7 +217,7 @@ def test_the_stage_records_the_facing_and_the_preview_looks_at_the_front(
 
 def test_inspect_says_which_way_the_model_faces(shared_data: Path, tmp_path: Path) -> None:
     george = shared_data / "meshes" / "quaternius-mech" / "George.glb"
-    glb = turned_glb(george, turn(-90), tmp_path / "george.glb")
+    glb = wrapped_glb(george, turn(-90), tmp_path / "george.glb")
     for path, expect in ((george, ("+Z", "convention")), (glb, ("-X", "mirror plane and feet"))):
         proc = subprocess.run(
             [sys.executable, "-m", "usdrig", "inspect", str(path), "--json"],

@@ -15,8 +15,8 @@ from usdrig import tolerances
 __all__ = ["FACINGS", "default_facing", "model_facing", "model_to_canonical"]
 
 # How the model faces: "auto" (the main job: the file's convention unless its
-# symmetry says otherwise, usdrig.motion.trees.model_facing; usdrig preview:
-# what the stage records) or a signed axis of the model's file.
+# mirror plane and feet say otherwise, model_facing; usdrig preview: what the
+# stage records) or a signed axis of the model's file.
 FACINGS = ("auto", "+X", "-X", "+Y", "-Y", "+Z", "-Z")
 
 

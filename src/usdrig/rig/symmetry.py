@@ -138,9 +138,9 @@ def _planes(
     tree = cKDTree(centroids)
     for axis in range(3):
         # Candidate planes: where the most area of like-area pairs mirrors
-        # (voted_plane: models are authored symmetric, wherever they stand),
-        # the area-weighted centre and the bounding-box centre; a posed limb
-        # moves the last two, not the first.
+        # (voted_planes: models are authored symmetric, wherever they stand;
+        # a posed limb does not move them), the area-weighted centre and the
+        # bounding-box centre (both moved by a posed limb).
         weighted = float(np.average(centroids[:, axis], weights=np.maximum(areas, 1e-30)))
         candidates = {weighted, 0.5 * float(lo[axis] + hi[axis])}
         candidates.update(voted_planes(centroids, areas, axis, tol))
