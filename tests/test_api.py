@@ -65,8 +65,8 @@ def test_in_memory_result(robot: Path) -> None:
     assert res.stage.GetRootLayer().anonymous
     assert res.stage.GetDefaultPrim().IsA(UsdSkel.Root)
     assert res.rig.n_joints == res.details.rig.n_joints > 1
-    assert list(res.timings)[:6] == [
-        "read", "components", "sampling", "contact_graph", "clustering", "tree",
+    assert list(res.timings)[:7] == [
+        "read", "components", "sampling", "limbs", "contact_graph", "clustering", "tree",
     ]  # fmt: skip
     assert all(v >= 0.0 for v in res.timings.values())
     with pytest.raises(dataclasses.FrozenInstanceError):

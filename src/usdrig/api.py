@@ -25,7 +25,7 @@ Example, on the procedural demo robot:
 >>> prim.GetAttribute("usdrig:componentMode").Get()
 'islands'
 >>> list(result.timings)[:4]
-['read', 'components', 'sampling', 'contact_graph']
+['read', 'components', 'sampling', 'limbs']
 >>> tmp.cleanup()
 
 Motion
@@ -196,8 +196,8 @@ def rig(
 
     Steps, each timed in ``Result.timings``: with a motion ``read_motion``
     (first, so that a bad clip fails before the model's work), ``read``,
-    ``components``, the rigging stages (``sampling``, ``contact_graph``,
-    ``clustering``, ``tree``), with a motion ``mapping`` and ``retarget``, the
+    ``components``, the rigging stages (``sampling``, ``limbs``,
+    ``contact_graph``, ``clustering``, ``tree``), with a motion ``mapping`` and ``retarget``, the
     ``usdrig.post_rig`` hooks (``post_rig:<name>``), ``stage``, the
     ``usdrig.pre_write`` hooks (``pre_write:<name>``), ``validate`` and
     ``write``.
@@ -316,6 +316,19 @@ def rig(
     details = rig_model(components, rig_opts)
     timings.update(details.timings)
     rigged = details.rig
+    limbs = rigged.info.get("limbs") or []
+    if limbs:
+        # parts cut in limbs (usdrig.rig.limbs): say which, since the rig then
+        # has more components than the file has parts
+        source = components.component_source
+        cut: dict[str, list[str]] = {}
+        for part, kind, _new in limbs:
+            cut.setdefault(source[part], []).append(kind)
+        said = "; ".join(
+            f"{p}: {len(k)} {k[0]}s" if len(set(k)) == 1 else f"{p}: " + ", ".join(k)
+            for p, k in cut.items()
+        )
+        say(f"limbs inside one part, cut out: {said}")
     say(f"rigged: {rigged.n_joints} joints")
     context = _hooks.HookContext(
         model=model_text,

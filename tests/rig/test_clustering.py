@@ -322,6 +322,23 @@ def test_apart_groups_never_share_a_cluster() -> None:
     assert res.labels[2] in (res.labels[1], res.labels[3])
 
 
+def test_a_node_may_be_in_one_apart_group_per_column() -> None:
+    """collapse(apart=(C, K)): the narrowing's groups and the limbs' groups
+    (usdrig.rig.limbs) together; node 1 is in both, so it joins neither 0
+    (the other side of column 0's group) nor 2 (of column 1's)."""
+    centres = [[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0]]
+    edges = [[0, 1], [1, 2], [2, 3]]
+    inp = make_input(centres, edges)
+    crit = Criteria(branch="", cycle=False, min_length=1.0)
+    apart = np.array([[1, -1], [0, 0], [-1, 1], [-1, -1]])
+    res = collapse(inp, crit, apart=apart)
+    assert res.labels[1] not in (res.labels[0], res.labels[2])
+    assert res.n_clusters == 3
+    # one column alone lets 1 and 2 merge
+    one = collapse(inp, crit, apart=apart[:, 0])
+    assert one.labels[1] == one.labels[2] != one.labels[0]
+
+
 def test_the_trunk_joins_the_tree_first() -> None:
     """build_tree(central=...): a central part (a neck ring) that touches the two
     halves of a chest more than the spine below it hangs from the spine, so the

@@ -322,8 +322,10 @@ def test_rig_animation_checks_its_arrays(change: dict, message: str) -> None:
 # -- edge cases -------------------------------------------------------------------------
 
 
-def test_point_shared_by_two_joints_is_split() -> None:
-    """A hand-made model whose one component boundary runs through shared points."""
+def test_point_shared_by_two_joints_follows_the_one_nearest_the_root() -> None:
+    """A hand-made model whose one component boundary runs through shared points
+    (a limb split out of a one-piece part, usdrig.rig.limbs): the seam stays
+    closed, its points written once and bound to the parent joint."""
     quad = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float)
     scene = Scene(
         points=quad,
@@ -350,8 +352,8 @@ def test_point_shared_by_two_joints_is_split() -> None:
     idx = np.asarray(mesh.GetFaceVertexIndicesAttr().Get()).reshape(-1, 3)
     pts = np.asarray(mesh.GetPointsAttr().Get(), np.float64)
     ji = np.asarray(UsdSkel.BindingAPI(prim).GetJointIndicesPrimvar().Get())
-    assert len(pts) == 6  # points 0 and 2 once per joint
-    np.testing.assert_array_equal(ji[idx], [[0, 0, 0], [1, 1, 1]])
+    assert len(pts) == 4  # points 0 and 2 once, on joint a
+    np.testing.assert_array_equal(ji[idx], [[0, 0, 0], [0, 0, 1]])
     np.testing.assert_allclose(pts[idx], quad[scene.triangles])
     assert errors(validate_stage(stage)) == []
 

@@ -346,6 +346,9 @@ def map_skeletons(
             and rig.elongation[first] < tolerances.MAPPING_LIMB_ELONGATION
         )
 
+    def walks_to_ground(i: int) -> bool:
+        return _walks(rig, motion, int(r_br[i][-1]), int(m_br[best[i][1]][-1]), r_side, m_side)
+
     m_limb = _limb_roots(motion)
     kept = np.zeros(len(r_br), bool)
     for limb in sorted(set(limb_of)):
@@ -358,6 +361,12 @@ def map_skeletons(
         if not members:
             continue
         win = members[0]
+        if grounds_known and not walks_to_ground(win):
+            # Ours: a branch that carries the body to the ground on the side of
+            # the clip leg it chose is the limb's leg, whatever a side branch of
+            # the same limb fits better per node (the Soldier's holster, hanging
+            # from its thigh, had taken the clip's thumb and made the leg an arm).
+            win = next((i for i in members if walks_to_ground(i)), win)
         if m_limb[int(m_br[best[win][1]][-1])] >= 0:
             for i in members[1:]:
                 other_limb = r_limb[int(r_br[i][-1])] != r_limb[int(r_br[win][-1])]
@@ -551,6 +560,15 @@ def _branch_choices(
     return best, ranked
 
 
+def _walks(
+    rig: MapTree, motion: MapTree, leaf: int, m_leaf: int, r_side: np.ndarray, m_side: np.ndarray
+) -> bool:
+    """Does a rig branch ending at *leaf* carry the body to the ground where the
+    clip branch ending at *m_leaf* does, on the same side?"""
+    grounded = bool(rig.grounded[leaf]) and bool(motion.grounded[m_leaf])
+    return grounded and r_side[leaf] == m_side[m_leaf]
+
+
 def _one_rig_limb_per_clip_limb(
     rig: MapTree,
     motion: MapTree,
@@ -599,12 +617,7 @@ def _one_rig_limb_per_clip_limb(
     pieces: list[tuple[int, int]] = []  # (branch, clip limb) of the minor limbs
 
     def walking(i: int) -> bool:
-        leaf, m_leaf = int(r_br[i][-1]), int(m_br[best[i][1]][-1])
-        return (
-            bool(rig.grounded[leaf])
-            and bool(motion.grounded[m_leaf])
-            and r_side[leaf] == m_side[m_leaf]
-        )
+        return _walks(rig, motion, int(r_br[i][-1]), int(m_br[best[i][1]][-1]), r_side, m_side)
 
     # Walking legs choose first: a rig limb that carries the body to the
     # ground on its side is that leg, whatever its side parts chose

@@ -20,6 +20,7 @@ if TYPE_CHECKING:
     from usdrig.rig.build import RigOptions, RigResult, rig_model
     from usdrig.rig.components import MODES, Model, split
     from usdrig.rig.contact import ContactGraph, contact_graph
+    from usdrig.rig.limbs import LimbSplit, split_limbs
     from usdrig.rig.rigged import Rig, rest_translations
     from usdrig.rig.sampling import Samples, sample_components
 
@@ -33,6 +34,8 @@ __all__, __getattr__, __dir__ = lazy_exports(
         "sample_components": "usdrig.rig.sampling",
         "ContactGraph": "usdrig.rig.contact",
         "contact_graph": "usdrig.rig.contact",
+        "LimbSplit": "usdrig.rig.limbs",
+        "split_limbs": "usdrig.rig.limbs",
         "Rig": "usdrig.rig.rigged",
         "rest_translations": "usdrig.rig.rigged",
         "RigOptions": "usdrig.rig.build",

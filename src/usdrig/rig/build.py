@@ -20,6 +20,7 @@ from usdrig.errors import InputError
 from usdrig.rig.clustering import Clustering, ClusterInput, Criteria, collapse
 from usdrig.rig.components import Model
 from usdrig.rig.contact import ContactGraph, contact_graph
+from usdrig.rig.limbs import split_limbs
 from usdrig.rig.narrowing import lateral_limbs, mirrored_groups
 from usdrig.rig.rigged import Rig, grounded_joints, hips_pivot
 from usdrig.rig.sampling import Samples, sample_components
@@ -60,6 +61,8 @@ class RigOptions:
     symmetry: bool = True
     # Keep a limb apart from the piece of trunk it narrows out of (usdrig.rig.narrowing).
     narrowing: bool = True
+    # Split the legs and arms a one-piece body holds out of its part (usdrig.rig.limbs).
+    limbs: bool = True
     seed: int = 0
 
 
@@ -88,6 +91,12 @@ def cluster_input(graph: ContactGraph, samples: Samples, diagonal: float) -> Clu
     )
 
 
+def _apart_columns(*codes: np.ndarray | None) -> np.ndarray | None:
+    """The collapse's apart groups from several sets, one column each (None if none)."""
+    cols = [c for c in codes if c is not None]
+    return None if not cols else cols[0] if len(cols) == 1 else np.column_stack(cols)
+
+
 def rig_model(model: Model, options: RigOptions | None = None) -> RigResult:
     """Rig a multi-component model: a joint per high-resolution cluster, rigid skin.
 
@@ -114,17 +123,38 @@ def rig_model(model: Model, options: RigOptions | None = None) -> RigResult:
         model, budget=opts.sample_budget, min_per_component=opts.min_samples, seed=opts.seed
     )
     t["sampling"] = time.perf_counter() - t0
+    lo, hi = model.scene.bbox
+    diagonal = float(np.linalg.norm(hi - lo)) or 1.0
+    up = 2 if model.scene.up_axis == "Z" else 1
+    height = float(hi[up] - lo[up]) or diagonal
+    limbs = None
+    if opts.symmetry and opts.limbs:
+        # Legs and arms inside one part become parts of their own, sampled
+        # again (usdrig.rig.limbs); the collapse keeps them apart from the rest.
+        t0 = time.perf_counter()
+        _side, _twins, axis, mid = sides_twins_and_plane(samples.centroid, samples.area, diagonal)
+        limbs = split_limbs(model, samples, axis, mid, up, height)
+        if limbs is not None:
+            model = limbs.model
+            c = model.n_components
+            samples = sample_components(
+                model, budget=opts.sample_budget, min_per_component=opts.min_samples, seed=opts.seed
+            )
+        t["limbs"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     graph = contact_graph(model, samples, epsilon=opts.epsilon)
     t["contact_graph"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    lo, hi = model.scene.bbox
-    diagonal = float(np.linalg.norm(hi - lo)) or 1.0
     inp = cluster_input(graph, samples, diagonal)
     preset = model.scene.prims.groups[model.component_prim] if opts.prim_groups else None
+    if preset is not None and limbs is not None:
+        # a limb split out of its part leaves the part's rigid group: the
+        # group's merges come before the apart groups are checked
+        preset = np.where((limbs.apart >= 0) & (limbs.apart % 2 == 1), -1, preset)
     side = None
     apart = None
     twins = None
+    limb_apart = None if limbs is None else limbs.apart
     if opts.symmetry:
         side, twins, axis, mid = sides_twins_and_plane(samples.centroid, samples.area, diagonal)
     high = None
@@ -133,8 +163,7 @@ def rig_model(model: Model, options: RigOptions | None = None) -> RigResult:
         # joint: the collapse runs again with them apart (usdrig.rig.narrowing).
         # The narrowing reads the plain greedy collapse: where the contact
         # graph cannot cut a limb from its trunk, they show as one cluster.
-        high = collapse(inp, opts.high, preset=preset, sides=side)
-        up = 2 if model.scene.up_axis == "Z" else 1
+        high = collapse(inp, opts.high, preset=preset, sides=side, apart=limb_apart)
         apart = lateral_limbs(
             high.labels,
             samples.points,
@@ -143,16 +172,17 @@ def rig_model(model: Model, options: RigOptions | None = None) -> RigResult:
             samples.area,
             axis,
             mid,
-            float(hi[up] - lo[up]) or diagonal,
+            height,
             preset,
         )
         if apart is not None and twins is not None:
             apart = mirrored_groups(apart, twins)
-    if high is None or apart is not None or (twins is not None and (twins >= 0).any()):
+    both = _apart_columns(apart, limb_apart)
+    if high is None or both is not None or (twins is not None and (twins >= 0).any()):
         # Again with the limbs apart from their trunk pieces, and with mirror
         # twins collapsing together (usdrig.rig.clustering.collapse's twins).
-        high = collapse(inp, opts.high, preset=preset, sides=side, apart=apart, twins=twins)
-    low = collapse(inp, opts.low, start=high, apart=apart, twins=twins)
+        high = collapse(inp, opts.high, preset=preset, sides=side, apart=both, twins=twins)
+    low = collapse(inp, opts.low, start=high, apart=both, twins=twins)
     t["clustering"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     weight = np.maximum(graph.touch.sum(axis=1).astype(np.float64), 1.0)
@@ -200,6 +230,7 @@ def rig_model(model: Model, options: RigOptions | None = None) -> RigResult:
             "epsilon": opts.epsilon,
             "root_component": tree.root_node,
             "trunk_components": trunk_pieces,
+            "limbs": [] if limbs is None else [list(x) for x in limbs.limbs],
         },
     )
     root = hips_root(rig, samples.area)

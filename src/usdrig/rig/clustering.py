@@ -156,9 +156,11 @@ class _State:
         # (see collapse's *apart*): no node may hold both sides of a group.
         self.apart: list[dict[int, int]] = [{} for _ in range(n)]
         if apart is not None:
-            for a, code in enumerate(apart.tolist()):
-                if code >= 0:
-                    self.apart[a] = {code // 2: 1 << (code % 2)}
+            codes = apart.reshape(n, -1)  # one column per set of groups
+            for a, row in enumerate(codes.tolist()):
+                for code in row:
+                    if code >= 0:
+                        self.apart[a][code // 2] = self.apart[a].get(code // 2, 0) | 1 << (code % 2)
         # Bit mask per node of the symmetry sides its members are on (1 centre,
         # 2 one side, 4 the other; 0 unconstrained).
         self.side = np.zeros(n, np.int64) if sides is None else sides.astype(np.int64).copy()
@@ -517,11 +519,12 @@ def collapse(
     sides : (C,) int, optional
         Symmetry side bit masks (see :func:`usdrig.rig.symmetry.sides`): no collapse
         joins the centre of a mirror-symmetric model with one side, or two sides.
-    apart : (C,) int, optional
+    apart : (C,) or (C, K) int, optional
         ``2 * g + s`` puts a node on side ``s`` (0 or 1) of group ``g``, -1 in
         none: no collapse joins the two sides of a group (a trunk and a limb
-        leaving it, :mod:`usdrig.rig.narrowing`). Preset and replayed merges
-        are not checked.
+        leaving it, :mod:`usdrig.rig.narrowing`; a limb split out of its part,
+        :mod:`usdrig.rig.limbs`). With K columns a node may be in K groups, one
+        per column. Preset and replayed merges are not checked.
     twins : (C,) int, optional
         Each node's mirror twin (:func:`usdrig.rig.symmetry.mirror_twins`), -1
         for none: when a collapse joins two nodes, the collapse of their twins'

@@ -21,9 +21,11 @@ Conventions
 * Binding is rigid (``Rig.component_joint``): a Mesh whose triangles all follow
   one joint gets ``constant`` joint influences (one index, weight 1), the rigid
   path of UsdSkel; otherwise ``vertex`` influences, one joint per point, weight
-  1. A point that triangles of two joints share (possible only in a Rig whose
-  components are not connected sets) is written once per joint, so that every
-  point follows exactly one joint.
+  1. A point that triangles of two joints share (a limb split out of a
+  one-piece part, ``usdrig.rig.limbs``) is written once and follows the one
+  of them nearest the root: the seam between a limb and its part stretches
+  as the limb turns, where a point written once per joint would open a crack
+  in the mesh.
 * ``primvars:skel:geomBindTransform`` is not authored: identity is its schema
   fallback and the meshes are authored in skeleton space already.
 * Prims without triangles get no Mesh: an empty Mesh has nothing to skin, and
@@ -117,6 +119,17 @@ class _Meshes:
     prim_joint: np.ndarray  # (M,) the one joint of a rigid prim, -1 where several
 
 
+def _joint_depths(parents: np.ndarray) -> np.ndarray:
+    """(J,) number of ancestors of each joint."""
+    depth = np.zeros(parents.shape[0], np.int64)
+    for j, p in enumerate(parents.tolist()):
+        k = p
+        while k >= 0:
+            depth[j] += 1
+            k = int(parents[k])
+    return depth
+
+
 def _mesh_arrays(rig: Rig) -> _Meshes:
     """Split the scene into per-prim compact meshes, without a per-prim numpy pass."""
     scene = rig.model.scene
@@ -133,18 +146,23 @@ def _mesh_arrays(rig: Rig) -> _Meshes:
     corner_point = scene.triangles.ravel()  # (3T,)
     corner_prim = np.repeat(tri_prim, 3)
     corner_joint = np.repeat(tri_joint, 3)
-    # A rigid prim's points are keyed by point alone; a mixed prim's by (point,
-    # joint), so that a point shared across joints is split, not mis-bound.
-    key_joint = np.where(prim_joint[corner_prim] >= 0, 0, corner_joint)
-    order = np.lexsort((key_joint, corner_point, corner_prim))  # stable: first corner first
-    a, b, c = corner_prim[order], corner_point[order], key_joint[order]
+    order = np.lexsort((corner_point, corner_prim))  # stable: first corner first
+    a, b = corner_prim[order], corner_point[order]
     new = np.ones(order.size, bool)
-    new[1:] = (a[1:] != a[:-1]) | (b[1:] != b[:-1]) | (c[1:] != c[:-1])
+    new[1:] = (a[1:] != a[:-1]) | (b[1:] != b[:-1])
     group_of_sorted = np.cumsum(new) - 1
     corner_group = np.empty(order.size, np.int64)
     corner_group[order] = group_of_sorted
     first_corner = order[new]  # (G,) lowest corner index of each group
     group_prim = corner_prim[first_corner]
+    # A point shared by triangles of several joints follows the one nearest
+    # the root (then the lowest index): the seam of a split limb stretches.
+    depth = _joint_depths(np.asarray(rig.joint_parents, np.int64))
+    n_joints = max(int(depth.shape[0]), 1)
+    rank_key = depth[corner_joint] * n_joints + corner_joint
+    group_key = np.full(first_corner.shape[0], np.iinfo(np.int64).max)
+    np.minimum.at(group_key, corner_group, rank_key)
+    group_joint = group_key % n_joints
     # Points in order of first use within each prim.
     vorder = np.lexsort((first_corner, group_prim))
     vert_start = np.zeros(m + 1, np.int64)
@@ -163,7 +181,7 @@ def _mesh_arrays(rig: Rig) -> _Meshes:
         tri_start=tri_start,
         indices=indices,
         vert_point=corner_point[fc],
-        vert_joint=corner_joint[fc],
+        vert_joint=group_joint[vorder],
         vert_start=vert_start,
         prim_joint=prim_joint,
     )

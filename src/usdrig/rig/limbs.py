@@ -1,0 +1,251 @@
+"""Limbs inside one connected part: a one-piece body's legs and arms.
+
+The method rigs the parts a model is built of, and binds each part rigidly to
+one joint. Some characters are built of parts, yet carry several limbs in one
+connected mesh: the Quaternius modular women's trousers hold both legs and
+the hips, their torsos both arms (T-posed), the chest and the head. Rigged as
+parts, such a body keeps its arms out and its legs still while its boots
+walk. The shape still shows where the limbs leave the part:
+
+legs
+    Sweeping a horizontal plane up from the part's lowest point, the part
+    below the plane is two pieces, mirror twins across the model's mirror
+    plane, until the sweep reaches the crotch, where they join. The two pieces
+    at the last level where they are apart are the legs.
+arms
+    Going out from the mirror plane, the part's cross-section is the trunk's
+    until the shoulder and then, for the rest of the way, less than
+    ``NARROWING_RATIO`` of it (the test of :mod:`usdrig.rig.narrowing`, here on
+    one part's samples). The first bins of that narrow run still cut the
+    trunk's flank beside the armpit, so the arm starts at the first bin whose
+    thickness is within ``LIMB_SECTION_SLACK`` of the arm's median section.
+    Both sides must narrow: a symmetric body has two arms.
+
+Each limb found becomes a component of its own, and the rest of the part
+another; :func:`split_limbs` returns the split model with *apart* groups so
+that the collapse never joins a limb back to the rest of its part (the limb's
+joint pivots where the two meet, :mod:`usdrig.rig.tree`). Only parts that
+cross the mirror plane are read: a limb inside one part is a limb of a
+symmetric body. A limb must be worth a joint: at least ``LOW_RES_MIN_AREA`` of
+the model's surface and ``LOW_RES_MIN_LENGTH`` of its diagonal long, the
+smallest cluster the low-resolution graph keeps.
+
+The rigid binding then cuts the part's mesh where the limb leaves it (the
+writer splits a point shared by two joints); a smooth skin across the cut is
+left to skinning tools.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from usdrig import tolerances
+from usdrig.rig.components import Model, weld
+from usdrig.rig.narrowing import _narrowing
+from usdrig.rig.sampling import Samples
+
+__all__ = ["LimbSplit", "split_limbs"]
+
+# Ours: the bins at the start of an arm's narrow run that are more than this
+# many times the arm's median section cut the trunk's flank beside the armpit
+# (the Soldier: 0.124 of the height at 0.06 out, the arm 0.03 to 0.05 beyond).
+LIMB_SECTION_SLACK: float = 1.5
+
+
+@dataclass(frozen=True)
+class LimbSplit:
+    """A model whose one-piece limbs are components of their own."""
+
+    model: Model
+    apart: np.ndarray  # (C',) collapse apart codes: a split part's rest 2g, its limbs 2g + 1
+    source: np.ndarray  # (C',) the input model's component each component came from
+    limbs: tuple[tuple[int, str, int], ...]  # (input component, "leg" or "arm", new component)
+
+
+def split_limbs(
+    model: Model, samples: Samples, axis: int, mid: float, up: int, height: float
+) -> LimbSplit | None:
+    """The model with the legs and arms found inside its parts split off, or None.
+
+    Parameters
+    ----------
+    model, samples : the components and their surface samples
+    axis, mid : the mirror plane ``x[axis] = mid`` (:mod:`usdrig.rig.symmetry`); -1 none
+    up : the up axis (1 for Y, 2 for Z); height : the model's extent along it
+    """
+    if axis < 0 or height <= 0 or model.n_components == 0:
+        return None
+    reach = tolerances.NARROWING_PLANE_REACH * height
+    min_area = tolerances.LOW_RES_MIN_AREA * (float(samples.area.sum()) or 1.0)
+    min_length = tolerances.LOW_RES_MIN_LENGTH * samples.diagonal
+    candidates = []
+    for c in range(model.n_components):
+        off = samples.points[samples.start[c] : samples.start[c + 1], axis] - mid
+        if samples.area[c] >= 2 * min_area and off.min() < -reach and off.max() > reach:
+            candidates.append(c)
+    if not candidates:
+        return None
+    mesh = _Mesh(model.scene.points, model.scene.triangles)
+    order = np.argsort(model.tri_component, kind="stable")
+    cuts = np.searchsorted(model.tri_component[order], np.arange(model.n_components + 1))
+    pieces: list[tuple[int, str, np.ndarray]] = []
+    for c in candidates:
+        tris = order[cuts[c] : cuts[c + 1]]
+        legs = mesh.legs(tris, axis, mid, up, height)
+        if len(legs) != 2 or not all(mesh.worth(t, min_area, min_length) for t in legs):
+            legs = []
+        rest = np.setdiff1d(tris, np.concatenate(legs)) if legs else tris
+        arms = mesh.arms(rest, axis, mid, height)
+        if len(arms) != 2 or not all(mesh.worth(t, min_area, min_length) for t in arms):
+            arms = []
+        pieces += [(c, "leg", t) for t in legs] + [(c, "arm", t) for t in arms]
+    if not pieces:
+        return None
+    n = model.n_components
+    label = model.tri_component.copy()
+    for k, (_c, _kind, t) in enumerate(pieces):
+        label[t] = n + k
+    # numbered by first triangle, as usdrig.rig.components.split numbers components
+    uniq, first, inverse = np.unique(label, return_index=True, return_inverse=True)
+    rank = np.empty(uniq.shape[0], np.int64)
+    rank[np.argsort(first)] = np.arange(uniq.shape[0])
+    new = np.full(n + len(pieces), -1, np.int64)
+    new[uniq] = rank
+    old = np.array([u if u < n else pieces[u - n][0] for u in uniq.tolist()], np.int64)
+    source = np.empty(uniq.shape[0], np.int64)
+    source[rank] = old
+    apart = np.full(uniq.shape[0], -1, np.int64)
+    split_parts = sorted({c for c, _k, _t in pieces})
+    for g, c in enumerate(split_parts):
+        apart[new[c]] = 2 * g
+    limbs = []
+    for k, (c, kind, _t) in enumerate(pieces):
+        apart[new[n + k]] = 2 * split_parts.index(c) + 1
+        limbs.append((c, kind, int(new[n + k])))
+    out = Model(
+        scene=model.scene,
+        mode=model.mode,
+        tri_component=rank[inverse.reshape(-1)],
+        component_prim=model.component_prim[source],
+    )
+    return LimbSplit(model=out, apart=apart, source=source, limbs=tuple(limbs))
+
+
+class _Mesh:
+    """The scene's triangles over welded vertices, for the sweeps over one part."""
+
+    def __init__(self, points: np.ndarray, triangles: np.ndarray) -> None:
+        used, corner = np.unique(triangles, return_inverse=True)
+        lo, hi = points[used].min(axis=0), points[used].max(axis=0)
+        tol = tolerances.WELD_RELATIVE * float(np.linalg.norm(hi - lo))
+        group = weld(points[used], tol, "grid")  # the islands' weld
+        self.corners = group[corner.reshape(-1, 3)]  # (T, 3) welded vertex of each corner
+        self.vertices = np.zeros((int(group.max()) + 1 if group.size else 0, 3))
+        self.vertices[group] = points[used]  # one position of each welded vertex
+        a, b, c = (points[triangles[:, k]] for k in range(3))
+        self.area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+        self.centre = (a + b + c) / 3.0
+
+    def pieces(self, tris: np.ndarray) -> np.ndarray:
+        """(len(tris),) connected piece of each of *tris*, among *tris* alone."""
+        ids, local = np.unique(self.corners[tris], return_inverse=True)
+        local = local.reshape(-1, 3)
+        m = ids.shape[0]
+        rows = np.concatenate([local[:, 0], local[:, 1]])
+        cols = np.concatenate([local[:, 1], local[:, 2]])
+        graph = coo_matrix((np.ones(rows.shape[0], np.int8), (rows, cols)), (m, m))
+        _, lab = connected_components(graph, directed=False)
+        return lab[local[:, 0]]
+
+    def worth(self, tris: np.ndarray, min_area: float, min_length: float) -> bool:
+        """Is a limb big enough for a joint of its own?"""
+        if tris.size == 0 or float(self.area[tris].sum()) < min_area:
+            return False
+        p = self.vertices[np.unique(self.corners[tris])]
+        return float(np.linalg.norm(np.ptp(p, axis=0))) >= min_length
+
+    def legs(
+        self, tris: np.ndarray, axis: int, mid: float, up: int, height: float
+    ) -> list[np.ndarray]:
+        """The two legs among one part's triangles, or [] (the module docstring)."""
+        heights = self.vertices[self.corners[tris], up]
+        top = heights.max(axis=1)  # a triangle is below a level when all of it is
+        step = tolerances.NARROWING_BIN * height
+        area = self.area[tris]
+        legs: list[np.ndarray] = []
+        for level in np.arange(float(heights.min()) + step, float(top.max()), step).tolist():
+            below = np.flatnonzero(top <= level)
+            if below.size < 2:
+                continue
+            lab = self.pieces(tris[below])
+            share = np.bincount(lab, area[below])
+            big = np.argsort(-share, kind="stable")[:2].tolist()
+            if len(big) == 2 and self._twins(tris, below, lab, big, share, axis, mid):
+                legs = [tris[below[lab == k]] for k in big]
+            elif legs:
+                break  # the legs have joined: the last level they were apart is the crotch
+        return legs
+
+    def _twins(
+        self,
+        tris: np.ndarray,
+        below: np.ndarray,
+        lab: np.ndarray,
+        big: list[int],
+        share: np.ndarray,
+        axis: int,
+        mid: float,
+    ) -> bool:
+        """Are the two pieces mirror twins: on either side, alike in area and offset?"""
+        a, b = (float(share[k]) for k in big)
+        if min(a, b) < 0.5 * max(a, b):
+            return False
+        off = []
+        for k in big:
+            sel = tris[below[lab == k]]
+            w = np.maximum(self.area[sel], 1e-30)
+            off.append(float(np.average(self.centre[sel, axis], weights=w)) - mid)
+        return off[0] * off[1] < 0 and abs(off[0] + off[1]) <= 0.25 * max(map(abs, off))
+
+    def arms(self, tris: np.ndarray, axis: int, mid: float, height: float) -> list[np.ndarray]:
+        """One arm on each side among one part's triangles, or [] (the module docstring).
+
+        The profile is read on the part's vertices and triangle centres, not
+        on its samples: samples follow the order of the file's triangles, and
+        the cut must not (a file with its nodes in another order)."""
+        pts = np.concatenate([self.vertices[np.unique(self.corners[tris])], self.centre[tris]])
+        other = [a for a in range(3) if a != axis]
+        width = tolerances.NARROWING_BIN * height
+        cuts = []
+        for side in (-1.0, 1.0):
+            out = side * (pts[:, axis] - mid)
+            inner = out >= 0
+            cut = _narrowing(out[inner], pts[inner][:, other], width)
+            if cut is None:
+                return []
+            cuts.append(_section_start(out[inner], pts[inner][:, other], cut, width))
+        # mirror twins get one cut: where both sides have narrowed
+        cut = max(cuts)
+        return [tris[side * (self.centre[tris, axis] - mid) >= cut] for side in (-1.0, 1.0)]
+
+
+def _section_start(out: np.ndarray, across: np.ndarray, cut: float, width: float) -> float:
+    """The first bin from *cut* out whose thickness is within the slack of the limb's median."""
+    beyond = out >= cut
+    b = np.floor((out[beyond] - cut) / width).astype(np.int64)
+    thick = {}
+    for i in np.unique(b).tolist():
+        sel = b == i
+        if sel.sum() >= 3:
+            thick[i] = float(np.ptp(across[beyond][sel], axis=0).mean())
+    if not thick:
+        return cut
+    median = float(np.median(list(thick.values())))
+    for i in sorted(thick):
+        if thick[i] <= LIMB_SECTION_SLACK * median:
+            return cut + i * width
+    return cut

@@ -1,0 +1,207 @@
+"""Legs and arms inside one connected part (usdrig.rig.limbs).
+
+The figure is built of voxels: every voxel face on the figure's surface is two
+triangles over shared lattice corners, so a voxel region is one connected,
+welded part. Its trousers hold both legs and the hips, its torso both T-posed
+arms and the chest; its boots and head are parts of their own.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from usdrig import api
+from usdrig.io.scene import PrimInfo, Scene
+from usdrig.rig.build import RigOptions, rig_model
+from usdrig.rig.components import Model, split
+from usdrig.rig.limbs import split_limbs
+from usdrig.rig.sampling import sample_components
+from usdrig.rig.symmetry import sides_twins_and_plane
+
+# the six faces of a unit voxel: (axis, +1/-1), each as a quad of corner offsets
+_FACES = []
+for _axis in range(3):
+    _u, _v = [a for a in range(3) if a != _axis]
+    for _sign in (0, 1):
+        quad = []
+        for du, dv in ((0, 0), (1, 0), (1, 1), (0, 1)):
+            c = [0, 0, 0]
+            c[_axis], c[_u], c[_v] = _sign, du, dv
+            quad.append(c)
+        _FACES.append((_axis, 1 if _sign else -1, np.array(quad)))
+
+
+def voxel_surface(occupied: set[tuple[int, int, int]], shift=(0.0, 0.0, 0.0)):
+    """Points and triangles of the surface of a set of unit voxels, corners shared."""
+    corner_id: dict[tuple[int, int, int], int] = {}
+    tris = []
+    for x, y, z in sorted(occupied):
+        for axis, sign, quad in _FACES:
+            n = [x, y, z]
+            n[axis] += sign
+            if tuple(n) in occupied:
+                continue
+            ids = []
+            for c in quad:
+                key = (x + int(c[0]), y + int(c[1]), z + int(c[2]))
+                ids.append(corner_id.setdefault(key, len(corner_id)))
+            tris += [(ids[0], ids[1], ids[2]), (ids[0], ids[2], ids[3])]
+    pts = np.array(sorted(corner_id, key=corner_id.get), np.float64) + np.asarray(shift)
+    return pts, np.array(tris, np.int64)
+
+
+def box(x0: int, x1: int, y0: int, y1: int, z0: int = 0, z1: int = 2) -> set:
+    return {(x, y, z) for x in range(x0, x1) for y in range(y0, y1) for z in range(z0, z1)}
+
+
+def figure(arms: bool = True, legs: bool = True) -> Model:
+    """A figure 21 voxels tall, its mirror plane x = 4."""
+    if legs:
+        trousers = box(1, 3, 3, 10) | box(5, 7, 3, 10) | box(1, 7, 10, 12)
+    else:
+        trousers = box(1, 7, 3, 12)  # a skirt: no gap between the legs
+    torso = box(1, 7, 12, 18)
+    if arms:
+        torso |= box(-6, 1, 16, 17) | box(7, 14, 16, 17)
+    # each region apart from the next by a hair, so that it is a part of its own
+    regions = [
+        (box(1, 3, 0, 3), (0, -0.02, 0)),  # boots
+        (box(5, 7, 0, 3), (0, -0.02, 0)),
+        (trousers, (0, 0, 0)),
+        (torso, (0, 0.02, 0)),
+        (box(2, 6, 18, 21), (0, 0.04, 0)),  # head
+    ]
+    points, tris, prim = [], [], []
+    for k, (vox, shift) in enumerate(regions):
+        p, t = voxel_surface(vox, shift)
+        tris.append(t + sum(len(q) for q in points))
+        points.append(p)
+        prim.append(np.full(len(t), k, np.int64))
+    n = len(regions)
+    scene = Scene(
+        points=np.concatenate(points),
+        triangles=np.concatenate(tris),
+        tri_prim=np.concatenate(prim),
+        prims=PrimInfo(
+            paths=tuple(f"/figure/part{k}" for k in range(n)),
+            materials=("",) * n,
+            colors=np.ones((n, 4)),
+        ),
+        up_axis="Y",
+        meters_per_unit=1.0,
+        file="<figure>",
+        format="usda",
+    )
+    return split(scene)
+
+
+def _split(model: Model):
+    samples = sample_components(model)
+    lo, hi = model.scene.bbox
+    _s, _t, axis, mid = sides_twins_and_plane(
+        samples.centroid, samples.area, float(np.linalg.norm(hi - lo))
+    )
+    assert axis == 0 and mid == pytest.approx(4.0, abs=0.05)
+    return split_limbs(model, samples, axis, mid, 1, float(hi[1] - lo[1]))
+
+
+def _extent(model: Model, component: int) -> tuple[np.ndarray, np.ndarray]:
+    scene = model.scene
+    p = scene.points[scene.triangles[model.tri_component == component]].reshape(-1, 3)
+    return p.min(axis=0), p.max(axis=0)
+
+
+def test_the_trousers_legs_and_the_torsos_arms_become_parts_of_their_own() -> None:
+    model = figure()
+    assert model.n_components == 5
+    found = _split(model)
+    assert found is not None
+    assert found.model.n_components == 9
+    kinds = sorted(kind for _c, kind, _k in found.limbs)
+    assert kinds == ["arm", "arm", "leg", "leg"]
+    for _c, kind, k in found.limbs:
+        lo, hi = _extent(found.model, k)
+        if kind == "leg":
+            # up to the crotch (y = 10; the sweep's levels are 2 % of the
+            # height apart), on one side of the plane
+            assert lo[1] == pytest.approx(3.0) and 9.0 <= hi[1] <= 10.0
+            assert hi[0] <= 3.0 or lo[0] >= 5.0
+        else:
+            # from the shoulder out (the torso is x 1 to 7)
+            assert hi[0] <= 1.0 or lo[0] >= 7.0
+            assert lo[1] >= 16.0
+        # the collapse keeps it apart from the rest of its part
+        same = np.flatnonzero(found.source == found.source[k])
+        rest = same[found.apart[same] % 2 == 0]
+        assert found.apart[k] % 2 == 1 and found.apart[rest].tolist() == [found.apart[k] - 1]
+    # every triangle keeps its part or a piece of it
+    assert np.array_equal(found.source[found.model.tri_component], model.tri_component)
+
+
+def test_no_split_without_two_legs_two_arms_or_a_mirror_plane() -> None:
+    assert _split(figure(arms=False, legs=False)) is None
+    only_legs = _split(figure(arms=False))
+    assert only_legs is not None
+    assert sorted(kind for _c, kind, _k in only_legs.limbs) == ["leg", "leg"]
+    model = figure()
+    samples = sample_components(model)
+    assert split_limbs(model, samples, -1, 0.0, 1, 21.0) is None
+
+
+def test_the_rig_gives_each_limb_its_own_joint_off_the_rest() -> None:
+    model = figure()
+    res = rig_model(model)
+    rig = res.rig
+    info = rig.info["limbs"]
+    assert len(info) == 4
+    joints = {rig.component_joint[k] for _c, _kind, k in info}
+    assert len(joints) == 4
+    rest = {rig.component_joint[k] for k in range(rig.model.n_components)} - joints
+    for _c, _kind, k in info:
+        j = int(rig.component_joint[k])
+        assert rig.joint_parents[j] >= 0 and rig.joint_parents[j] in rest | joints
+    # a leg pivots at the crotch, beside the plane; an arm at the shoulder
+    for _c, kind, k in info:
+        p = rig.joint_positions[int(rig.component_joint[k])]
+        if kind == "leg":
+            assert 9.0 - 0.1 <= p[1] <= 10.0 and abs(p[0] - 4.0) > 1.0
+        else:
+            assert p[1] == pytest.approx(16.5, abs=0.6) and abs(p[0] - 4.0) == pytest.approx(
+                3.0, abs=0.6
+            )
+    # without the rule the trousers and the torso are one rigid part each
+    plain = rig_model(model, RigOptions(limbs=False)).rig
+    assert plain.model.n_components == 5 and plain.info["limbs"] == []
+
+
+@pytest.mark.parametrize("model", ["Soldier.glb", "Medieval.glb"])
+def test_a_modular_woman_walks_with_her_legs_and_arms(
+    shared_data: Path, tmp_path: Path, model: str
+) -> None:
+    # Before: her trousers (both legs and the hips) and her torso (both arms,
+    # T-posed) were one part each, driven by the clip's hips and back; only her
+    # boots walked, and a holster on the thigh took the clip's thumb.
+    src = shared_data / "meshes" / "quaternius-modular-women" / model
+    clip = shared_data / "motion" / "clips" / "cmu_12_01_walk.bvh"
+    said: list[str] = []
+    res = api.rig(src, clip, output=tmp_path / "out.usda", progress=said.append)
+    (cut,) = [m for m in said if m.startswith("limbs inside one part")]
+    assert "2 arms" in cut and "2 legs" in cut
+    rig = res.animated.rig
+    mapping = res.animated.mapping
+    driven = {}
+    for _c, kind, k in rig.info["limbs"]:
+        j = int(rig.component_joint[k])
+        side = "Left" if rig.joint_positions[j][0] > 0 else "Right"
+        src_joint = mapping.source[j]
+        assert src_joint >= 0, f"{kind} joint {rig.joint_names[j]} follows its parent"
+        driven[(kind, side)] = mapping.motion_joints[src_joint]
+    assert driven == {
+        ("leg", "Left"): "LeftUpLeg",
+        ("leg", "Right"): "RightUpLeg",
+        ("arm", "Left"): "LeftArm",
+        ("arm", "Right"): "RightArm",
+    }
