@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from usdrig import api
 from usdrig.io.scene import PrimInfo, Scene
@@ -57,26 +59,42 @@ def box(x0: int, x1: int, y0: int, y1: int, z0: int = 0, z1: int = 2) -> set:
     return {(x, y, z) for x in range(x0, x1) for y in range(y0, y1) for z in range(z0, z1)}
 
 
-def figure(arms: bool = True, legs: bool = True) -> Model:
-    """A figure 21 voxels tall, its mirror plane x = 4."""
+def figure(
+    arms: bool = True,
+    legs: bool = True,
+    leg: int = 7,
+    arm: int = 7,
+    gap: int = 2,
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    one_arm: bool = False,
+) -> Model:
+    """A figure 21 voxels tall (with the default *leg*), its mirror plane x = 4.
+
+    *leg* and *arm* are the lengths of the legs below the hips and of the arms
+    out from the torso, *gap* the crotch's width; the whole figure is moved by
+    *offset*; *one_arm* leaves out the right arm."""
+    lo, hi = 4 - gap // 2 - 2, 4 + gap // 2 + 2  # the trousers' and torso's extent in x
+    y0 = 3 + leg  # the crotch
     if legs:
-        trousers = box(1, 3, 3, 10) | box(5, 7, 3, 10) | box(1, 7, 10, 12)
+        trousers = box(lo, lo + 2, 3, y0) | box(hi - 2, hi, 3, y0) | box(lo, hi, y0, y0 + 2)
     else:
-        trousers = box(1, 7, 3, 12)  # a skirt: no gap between the legs
-    torso = box(1, 7, 12, 18)
+        trousers = box(lo, hi, 3, y0 + 2)  # a skirt: no gap between the legs
+    torso = box(lo, hi, y0 + 2, y0 + 8)
     if arms:
-        torso |= box(-6, 1, 16, 17) | box(7, 14, 16, 17)
+        torso |= box(hi, hi + arm, y0 + 6, y0 + 7)
+        if not one_arm:
+            torso |= box(lo - arm, lo, y0 + 6, y0 + 7)
     # each region apart from the next by a hair, so that it is a part of its own
     regions = [
-        (box(1, 3, 0, 3), (0, -0.02, 0)),  # boots
-        (box(5, 7, 0, 3), (0, -0.02, 0)),
+        (box(lo, lo + 2, 0, 3), (0, -0.02, 0)),  # boots
+        (box(hi - 2, hi, 0, 3), (0, -0.02, 0)),
         (trousers, (0, 0, 0)),
         (torso, (0, 0.02, 0)),
-        (box(2, 6, 18, 21), (0, 0.04, 0)),  # head
+        (box(2, 6, y0 + 8, y0 + 11), (0, 0.04, 0)),  # head
     ]
     points, tris, prim = [], [], []
     for k, (vox, shift) in enumerate(regions):
-        p, t = voxel_surface(vox, shift)
+        p, t = voxel_surface(vox, np.asarray(shift) + np.asarray(offset))
         tris.append(t + sum(len(q) for q in points))
         points.append(p)
         prim.append(np.full(len(t), k, np.int64))
@@ -98,13 +116,13 @@ def figure(arms: bool = True, legs: bool = True) -> Model:
     return split(scene)
 
 
-def _split(model: Model):
+def _split(model: Model, plane: float = 4.0):
     samples = sample_components(model)
     lo, hi = model.scene.bbox
     _s, _t, axis, mid = sides_twins_and_plane(
         samples.centroid, samples.area, float(np.linalg.norm(hi - lo))
     )
-    assert axis == 0 and mid == pytest.approx(4.0, abs=0.05)
+    assert axis == 0 and mid == pytest.approx(plane, abs=0.05)
     return split_limbs(model, samples, axis, mid, 1, float(hi[1] - lo[1]))
 
 
@@ -205,3 +223,49 @@ def test_a_modular_woman_walks_with_her_legs_and_arms(
         ("arm", "Left"): "LeftArm",
         ("arm", "Right"): "RightArm",
     }
+
+
+@settings(max_examples=12, deadline=None, derandomize=True)
+@given(
+    leg=st.integers(5, 9),
+    arm=st.integers(5, 9),
+    gap=st.sampled_from([2, 4]),
+    dx=st.floats(-50.0, 50.0),
+    dy=st.floats(-50.0, 50.0),
+)
+def test_any_such_figure_splits_alike_wherever_it_stands(
+    leg: int, arm: int, gap: int, dx: float, dy: float
+) -> None:
+    """Legs up to the crotch and arms from the torso's side, on figures of other
+    proportions, and the same triangles moved anywhere."""
+    here = _split(figure(leg=leg, arm=arm, gap=gap))
+    there = _split(figure(leg=leg, arm=arm, gap=gap, offset=(dx, dy, 0.0)), plane=4.0 + dx)
+    assert here is not None and there is not None
+    assert sorted(kind for _c, kind, _k in here.limbs) == ["arm", "arm", "leg", "leg"]
+    lo, hi = 4 - gap // 2 - 2, 4 + gap // 2 + 2
+    for _c, kind, k in here.limbs:
+        a, b = _extent(here.model, k)
+        if kind == "leg":
+            assert a[1] == pytest.approx(3.0) and 3 + leg - 1 <= b[1] <= 3 + leg
+        else:
+            assert b[0] <= lo or a[0] >= hi
+    assert np.array_equal(here.model.tri_component, there.model.tri_component)
+    assert [x[1:] for x in here.limbs] == [x[1:] for x in there.limbs]
+
+
+def test_a_figure_with_one_arm_keeps_it_on_its_torso() -> None:
+    """Both sides must narrow: a lone arm is no pair of mirror twins. (This
+    figure's torso, the largest part, is so lopsided that the plane search
+    finds the front-back plane instead; the arm stays on the torso either way.)"""
+    model = figure(one_arm=True)
+    samples = sample_components(model)
+    lo, hi = model.scene.bbox
+    _s, _t, axis, mid = sides_twins_and_plane(
+        samples.centroid, samples.area, float(np.linalg.norm(hi - lo))
+    )
+    found = split_limbs(model, samples, axis, mid, 1, float(hi[1] - lo[1]))
+    assert found is None or "arm" not in {kind for _c, kind, _k in found.limbs}
+    # on the left-right plane the legs are found and the arm is not
+    found = split_limbs(model, samples, 0, 4.0, 1, float(hi[1] - lo[1]))
+    assert found is not None
+    assert sorted(kind for _c, kind, _k in found.limbs) == ["leg", "leg"]
