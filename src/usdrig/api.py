@@ -85,6 +85,7 @@ from usdrig.preview import PreviewResult, preview_model
 from usdrig.preview import preview_stage as preview
 from usdrig.rig.build import RigOptions, RigResult, rig_model
 from usdrig.rig.components import MODES, split
+from usdrig.rig.limbs import describe_limbs
 from usdrig.rig.rigged import Rig
 from usdrig.usd.rig_stage import rig_to_stage, scene_texture_files
 from usdrig.usd.stage import (
@@ -320,14 +321,7 @@ def rig(
     if limbs:
         # parts cut in limbs (usdrig.rig.limbs): say which, since the rig then
         # has more components than the file has parts
-        source = components.component_source
-        cut: dict[str, list[str]] = {}
-        for part, kind, _new in limbs:
-            cut.setdefault(source[part], []).append(kind)
-        said = "; ".join(
-            f"{p}: {len(k)} {k[0]}s" if len(set(k)) == 1 else f"{p}: " + ", ".join(k)
-            for p, k in cut.items()
-        )
+        said = describe_limbs(components.component_source, tuple(map(tuple, limbs)))
         say(f"limbs inside one part, cut out: {said}")
     say(f"rigged: {rigged.n_joints} joints")
     context = _hooks.HookContext(

@@ -8,6 +8,9 @@ arms and the chest; its boots and head are parts of their own.
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -269,3 +272,26 @@ def test_a_figure_with_one_arm_keeps_it_on_its_torso() -> None:
     found = split_limbs(model, samples, 0, 4.0, 1, float(hi[1] - lo[1]))
     assert found is not None
     assert sorted(kind for _c, kind, _k in found.limbs) == ["leg", "leg"]
+
+
+def test_inspect_says_which_limbs_the_rig_will_cut_out(shared_data: Path) -> None:
+    soldier = shared_data / "meshes" / "quaternius-modular-women" / "Soldier.glb"
+    george = shared_data / "meshes" / "quaternius-mech" / "George.glb"
+    for path, expect in ((soldier, ["arm", "arm", "leg", "leg"]), (george, [])):
+        proc = subprocess.run(
+            [sys.executable, "-m", "usdrig", "inspect", str(path), "--json"],
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
+        assert proc.returncode == 0, proc.stderr
+        rep = json.loads(proc.stdout)
+        assert sorted(x["limb"] for x in rep["limbs"]) == expect
+    text = subprocess.run(
+        [sys.executable, "-m", "usdrig", "inspect", str(soldier)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    ).stdout
+    (line,) = [ln for ln in text.splitlines() if ln.strip().startswith("limbs to cut")]
+    assert "2 arms" in line and "2 legs" in line

@@ -48,7 +48,7 @@ from usdrig.rig.components import Model, weld
 from usdrig.rig.narrowing import _narrowing
 from usdrig.rig.sampling import Samples
 
-__all__ = ["LimbSplit", "split_limbs"]
+__all__ = ["LimbSplit", "describe_limbs", "split_limbs"]
 
 # Ours: the bins at the start of an arm's narrow run that are more than this
 # many times the arm's median section cut the trunk's flank beside the armpit
@@ -249,3 +249,17 @@ def _section_start(out: np.ndarray, across: np.ndarray, cut: float, width: float
         if thick[i] <= LIMB_SECTION_SLACK * median:
             return cut + i * width
     return cut
+
+
+def describe_limbs(sources: tuple[str, ...], limbs: tuple[tuple[int, str, int], ...]) -> str:
+    """ "PART: 2 arms; PART: 2 legs" for *limbs* (``LimbSplit.limbs``), parts
+    named by *sources* (``Model.component_source`` of the model before the split)."""
+    cut: dict[str, list[str]] = {}
+    for part, kind, _new in limbs:
+        cut.setdefault(sources[part], []).append(kind)
+    said = []
+    for part, kinds in cut.items():
+        counts = {k: kinds.count(k) for k in dict.fromkeys(kinds)}
+        each = (f"{n} {k}{'s' if n > 1 else ''}" for k, n in counts.items())
+        said.append(f"{part}: " + ", ".join(each))
+    return "; ".join(said)

@@ -10,8 +10,9 @@ from usdrig.core.facing import model_facing
 from usdrig.io import load_scene
 from usdrig.io.options import DEFAULT_READ, ReadOptions
 from usdrig.rig.components import split
+from usdrig.rig.limbs import describe_limbs, split_limbs
 from usdrig.rig.sampling import sample_components
-from usdrig.rig.symmetry import mirror_plane_scores
+from usdrig.rig.symmetry import mirror_plane_scores, sides_twins_and_plane
 
 
 def inspect_model(
@@ -61,11 +62,21 @@ def inspect_model(
     # Which way the main job will take the model to face (usdrig.core.facing.model_facing).
     samples = sample_components(model)
     facing, how = "", ""
+    diagonal = float(np.linalg.norm(hi - lo)) or 1.0
     if scene.triangles.shape[0]:
-        diagonal = float(np.linalg.norm(hi - lo)) or 1.0
         scores = mirror_plane_scores(samples.centroid, samples.area, diagonal)[2]
         facing, how = model_facing(scene.points, scene.triangles, scene.up_axis, scores)
     rep["facing"] = {"axis": facing, "from": how}
+    # The limbs inside one part the rig will cut out, with the default
+    # options (usdrig.rig.limbs): the rig then has more components than this.
+    rep["limbs"] = []
+    if scene.triangles.shape[0] and model.n_components:
+        up = 2 if scene.up_axis == "Z" else 1
+        _s, _t, axis, mid = sides_twins_and_plane(samples.centroid, samples.area, diagonal)
+        found = split_limbs(model, samples, axis, mid, up, float(hi[up] - lo[up]) or diagonal)
+        if found is not None:
+            sources = model.component_source
+            rep["limbs"] = [{"part": sources[c], "limb": kind} for c, kind, _k in found.limbs]
     if graph:
         from usdrig.rig.contact import contact_graph, graph_report
 
@@ -94,6 +105,11 @@ def format_report(rep: dict) -> str:
     ]
     if rep.get("facing", {}).get("axis"):
         lines.append(f"  faces           {rep['facing']['axis']} ({rep['facing']['from']})")
+    if rep.get("limbs"):
+        parts = [x["part"] for x in rep["limbs"]]
+        sources = tuple(dict.fromkeys(parts))
+        limbs = tuple((sources.index(x["part"]), x["limb"], -1) for x in rep["limbs"])
+        lines.append(f"  limbs to cut    {describe_limbs(sources, limbs)}")
     width = max([15, *map(len, rep["file_contents"])])
     for k, v in rep["file_contents"].items():
         lines.append(f"  {k:<{width}} {v}")
