@@ -18,105 +18,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from conftest import load_benchmark
 from usdrig import api
-from usdrig.io.scene import PrimInfo, Scene
 from usdrig.rig.build import RigOptions, rig_model
-from usdrig.rig.components import Model, split
+from usdrig.rig.components import Model
 from usdrig.rig.limbs import split_limbs
 from usdrig.rig.sampling import sample_components
 from usdrig.rig.symmetry import sides_twins_and_plane
 
-# the six faces of a unit voxel: (axis, +1/-1), each as a quad of corner offsets
-_FACES = []
-for _axis in range(3):
-    _u, _v = [a for a in range(3) if a != _axis]
-    for _sign in (0, 1):
-        quad = []
-        for du, dv in ((0, 0), (1, 0), (1, 1), (0, 1)):
-            c = [0, 0, 0]
-            c[_axis], c[_u], c[_v] = _sign, du, dv
-            quad.append(c)
-        _FACES.append((_axis, 1 if _sign else -1, np.array(quad)))
-
-
-def voxel_surface(occupied: set[tuple[int, int, int]], shift=(0.0, 0.0, 0.0)):
-    """Points and triangles of the surface of a set of unit voxels, corners shared."""
-    corner_id: dict[tuple[int, int, int], int] = {}
-    tris = []
-    for x, y, z in sorted(occupied):
-        for axis, sign, quad in _FACES:
-            n = [x, y, z]
-            n[axis] += sign
-            if tuple(n) in occupied:
-                continue
-            ids = []
-            for c in quad:
-                key = (x + int(c[0]), y + int(c[1]), z + int(c[2]))
-                ids.append(corner_id.setdefault(key, len(corner_id)))
-            tris += [(ids[0], ids[1], ids[2]), (ids[0], ids[2], ids[3])]
-    pts = np.array(sorted(corner_id, key=corner_id.get), np.float64) + np.asarray(shift)
-    return pts, np.array(tris, np.int64)
-
-
-def box(x0: int, x1: int, y0: int, y1: int, z0: int = 0, z1: int = 2) -> set:
-    return {(x, y, z) for x in range(x0, x1) for y in range(y0, y1) for z in range(z0, z1)}
-
-
-def figure(
-    arms: bool = True,
-    legs: bool = True,
-    leg: int = 7,
-    arm: int = 7,
-    gap: int = 2,
-    offset: tuple[float, float, float] = (0.0, 0.0, 0.0),
-    one_arm: bool = False,
-) -> Model:
-    """A figure 21 voxels tall (with the default *leg*), its mirror plane x = 4.
-
-    *leg* and *arm* are the lengths of the legs below the hips and of the arms
-    out from the torso, *gap* the crotch's width; the whole figure is moved by
-    *offset*; *one_arm* leaves out the right arm."""
-    lo, hi = 4 - gap // 2 - 2, 4 + gap // 2 + 2  # the trousers' and torso's extent in x
-    y0 = 3 + leg  # the crotch
-    if legs:
-        trousers = box(lo, lo + 2, 3, y0) | box(hi - 2, hi, 3, y0) | box(lo, hi, y0, y0 + 2)
-    else:
-        trousers = box(lo, hi, 3, y0 + 2)  # a skirt: no gap between the legs
-    torso = box(lo, hi, y0 + 2, y0 + 8)
-    if arms:
-        torso |= box(hi, hi + arm, y0 + 6, y0 + 7)
-        if not one_arm:
-            torso |= box(lo - arm, lo, y0 + 6, y0 + 7)
-    # each region apart from the next by a hair, so that it is a part of its own
-    regions = [
-        (box(lo, lo + 2, 0, 3), (0, -0.02, 0)),  # boots
-        (box(hi - 2, hi, 0, 3), (0, -0.02, 0)),
-        (trousers, (0, 0, 0)),
-        (torso, (0, 0.02, 0)),
-        (box(2, 6, y0 + 8, y0 + 11), (0, 0.04, 0)),  # head
-    ]
-    points, tris, prim = [], [], []
-    for k, (vox, shift) in enumerate(regions):
-        p, t = voxel_surface(vox, np.asarray(shift) + np.asarray(offset))
-        tris.append(t + sum(len(q) for q in points))
-        points.append(p)
-        prim.append(np.full(len(t), k, np.int64))
-    n = len(regions)
-    scene = Scene(
-        points=np.concatenate(points),
-        triangles=np.concatenate(tris),
-        tri_prim=np.concatenate(prim),
-        prims=PrimInfo(
-            paths=tuple(f"/figure/part{k}" for k in range(n)),
-            materials=("",) * n,
-            colors=np.ones((n, 4)),
-        ),
-        up_axis="Y",
-        meters_per_unit=1.0,
-        file="<figure>",
-        format="usda",
-    )
-    return split(scene)
+bench = load_benchmark("bench_limbs")
+figure = bench.figure
 
 
 def _split(model: Model, plane: float = 4.0):

@@ -150,11 +150,13 @@ class _Mesh:
         self.area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
         self.centre = (a + b + c) / 3.0
 
-    def pieces(self, tris: np.ndarray) -> np.ndarray:
-        """(len(tris),) connected piece of each of *tris*, among *tris* alone."""
-        ids, local = np.unique(self.corners[tris], return_inverse=True)
-        local = local.reshape(-1, 3)
-        m = ids.shape[0]
+    @staticmethod
+    def pieces(local: np.ndarray, m: int) -> np.ndarray:
+        """(len(local),) connected piece of each triangle, among these triangles alone.
+
+        *local* holds each triangle's corners as ids below *m* (the part's
+        welded vertices, numbered once for a whole sweep); piece ids are
+        vertex ids, not compact."""
         rows = np.concatenate([local[:, 0], local[:, 1]])
         cols = np.concatenate([local[:, 1], local[:, 2]])
         graph = coo_matrix((np.ones(rows.shape[0], np.int8), (rows, cols)), (m, m))
@@ -176,18 +178,28 @@ class _Mesh:
         top = heights.max(axis=1)  # a triangle is below a level when all of it is
         step = tolerances.NARROWING_BIN * height
         area = self.area[tris]
+        total = float(area.sum())
+        ids, local = np.unique(self.corners[tris], return_inverse=True)
+        local = local.reshape(-1, 3)
         legs: list[np.ndarray] = []
         for level in np.arange(float(heights.min()) + step, float(top.max()), step).tolist():
             below = np.flatnonzero(top <= level)
             if below.size < 2:
                 continue
-            lab = self.pieces(tris[below])
+            lab = self.pieces(local[below], ids.shape[0])
             share = np.bincount(lab, area[below])
-            big = np.argsort(-share, kind="stable")[:2].tolist()
+            # the two largest pieces (ties to the lower id)
+            top2 = np.argpartition(-share, 1)[:2] if share.shape[0] > 1 else np.arange(1)
+            big = sorted((int(k) for k in top2 if share[k] > 0), key=lambda k: (-share[k], k))
             if len(big) == 2 and self._twins(tris, below, lab, big, share, axis, mid):
                 legs = [tris[below[lab == k]] for k in big]
             elif legs:
                 break  # the legs have joined: the last level they were apart is the crotch
+            elif share.max() > 0.5 * total:
+                # one piece holds most of the part and no legs were apart below:
+                # two legs would each be less than half of it (a torso's sweep
+                # stops here instead of climbing to its top)
+                break
         return legs
 
     def _twins(
