@@ -16,7 +16,7 @@ arms
     Going out from the mirror plane, the part's cross-section is the trunk's
     until the shoulder and then, for the rest of the way, less than
     ``NARROWING_RATIO`` of it (the test of :mod:`usdrig.rig.narrowing`, here on
-    one part's samples). The first bins of that narrow run still cut the
+    one part's vertices and triangle centres). The first bins of that narrow run still cut the
     trunk's flank beside the armpit, so the arm starts at the first bin whose
     thickness is within ``LIMB_SECTION_SLACK`` of the arm's median section.
     Both sides must narrow: a symmetric body has two arms.
@@ -30,9 +30,10 @@ symmetric body. A limb must be worth a joint: at least ``LOW_RES_MIN_AREA`` of
 the model's surface and ``LOW_RES_MIN_LENGTH`` of its diagonal long, the
 smallest cluster the low-resolution graph keeps.
 
-The rigid binding then cuts the part's mesh where the limb leaves it (the
-writer splits a point shared by two joints); a smooth skin across the cut is
-left to skinning tools.
+The rigid binding then bends the part's mesh where the limb leaves it: the
+writer keeps a point the limb and the rest share once, on the joint nearer
+the root (:mod:`usdrig.usd.rig_stage`), so the seam stretches as the limb
+turns; a smooth skin across it is left to skinning tools.
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ from scipy.sparse.csgraph import connected_components
 
 from usdrig import tolerances
 from usdrig.rig.components import Model, weld
-from usdrig.rig.narrowing import _narrowing
+from usdrig.rig.narrowing import narrowing_start
 from usdrig.rig.sampling import Samples
 
 __all__ = ["LimbSplit", "describe_limbs", "split_limbs"]
@@ -54,6 +55,13 @@ __all__ = ["LimbSplit", "describe_limbs", "split_limbs"]
 # many times the arm's median section cut the trunk's flank beside the armpit
 # (the Soldier: 0.124 of the height at 0.06 out, the arm 0.03 to 0.05 beyond).
 LIMB_SECTION_SLACK: float = 1.5
+# Ours: two pieces below a level are a pair of legs when they lie on either
+# side of the mirror plane, the smaller at least LEG_AREA_RATIO of the larger,
+# their offsets from the plane within LEG_OFFSET_SLACK of the larger offset
+# (a mesh's two sides are not exact mirrors: the modular women's legs match
+# within 2 % of their offsets and to the triangle in count).
+LEG_AREA_RATIO: float = 0.5
+LEG_OFFSET_SLACK: float = 0.25
 
 
 @dataclass(frozen=True)
@@ -85,6 +93,7 @@ def split_limbs(
     candidates = []
     for c in range(model.n_components):
         off = samples.points[samples.start[c] : samples.start[c + 1], axis] - mid
+        # a part holding a limb and a rest, each worth a joint, across the plane
         if samples.area[c] >= 2 * min_area and off.min() < -reach and off.max() > reach:
             candidates.append(c)
     if not candidates:
@@ -214,14 +223,15 @@ class _Mesh:
     ) -> bool:
         """Are the two pieces mirror twins: on either side, alike in area and offset?"""
         a, b = (float(share[k]) for k in big)
-        if min(a, b) < 0.5 * max(a, b):
+        if min(a, b) < LEG_AREA_RATIO * max(a, b):
             return False
         off = []
         for k in big:
             sel = tris[below[lab == k]]
             w = np.maximum(self.area[sel], 1e-30)
             off.append(float(np.average(self.centre[sel, axis], weights=w)) - mid)
-        return off[0] * off[1] < 0 and abs(off[0] + off[1]) <= 0.25 * max(map(abs, off))
+        apart = abs(off[0] + off[1]) <= LEG_OFFSET_SLACK * max(map(abs, off))
+        return off[0] * off[1] < 0 and apart
 
     def arms(self, tris: np.ndarray, axis: int, mid: float, height: float) -> list[np.ndarray]:
         """One arm on each side among one part's triangles, or [] (the module docstring).
@@ -229,6 +239,8 @@ class _Mesh:
         The profile is read on the part's vertices and triangle centres, not
         on its samples: samples follow the order of the file's triangles, and
         the cut must not (a file with its nodes in another order)."""
+        if tris.size == 0:
+            return []
         pts = np.concatenate([self.vertices[np.unique(self.corners[tris])], self.centre[tris]])
         other = [a for a in range(3) if a != axis]
         width = tolerances.NARROWING_BIN * height
@@ -236,7 +248,9 @@ class _Mesh:
         for side in (-1.0, 1.0):
             out = side * (pts[:, axis] - mid)
             inner = out >= 0
-            cut = _narrowing(out[inner], pts[inner][:, other], width)
+            if inner.sum() < 3:
+                return []
+            cut = narrowing_start(out[inner], pts[inner][:, other], width)
             if cut is None:
                 return []
             cuts.append(_section_start(out[inner], pts[inner][:, other], cut, width))

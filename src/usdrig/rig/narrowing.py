@@ -80,7 +80,7 @@ def lateral_limbs(
         out = side * (pts[:, axis] - mid)
         if out.min() > tolerances.NARROWING_PLANE_REACH * height or out.max() <= 0:
             continue  # not a piece of the trunk
-        cut = _narrowing(out, pts[:, other], width)
+        cut = narrowing_start(out, pts[:, other], width)
         if cut is None:
             continue
         beyond = members[side * offset[members] >= cut]
@@ -93,7 +93,7 @@ def lateral_limbs(
     return apart if group else None
 
 
-def _narrowing(out: np.ndarray, across: np.ndarray, width: float) -> float | None:
+def narrowing_start(out: np.ndarray, across: np.ndarray, width: float) -> float | None:
     """Where a profile away from the plane narrows for good, or None.
 
     *out* is each sample's distance out from the plane, *across* its two other
