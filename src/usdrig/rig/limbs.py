@@ -53,7 +53,7 @@ __all__ = ["LimbSplit", "describe_limbs", "split_limbs"]
 
 # Ours: the bins at the start of an arm's narrow run that are more than this
 # many times the arm's median section cut the trunk's flank beside the armpit
-# (the Soldier: 0.124 of the height at 0.06 out, the arm 0.03 to 0.05 beyond).
+# (the Soldier: 0.124 of the height at 0.06 out, the arm 0.02 to 0.06 beyond).
 LIMB_SECTION_SLACK: float = 1.5
 # Ours: two pieces below a level are a pair of legs when they lie on either
 # side of the mirror plane, the smaller at least LEG_AREA_RATIO of the larger,
