@@ -209,6 +209,17 @@ def wrapped_glb(src: Path, matrix, out: Path, reverse: bool = False) -> Path:
     )
 
 
+def run_usdrig(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    """``python -m usdrig ARGS`` in a fresh process, its output captured as text."""
+    return subprocess.run(
+        [sys.executable, "-m", "usdrig", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=600,
+    )
+
+
 def load_benchmark(name: str):
     """A module of ``benchmarks/`` (its synthetic model generators are shared with tests)."""
     import importlib.util

@@ -3,24 +3,18 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from pxr import Usd, UsdSkel
 
-from conftest import shared_data_dir
+from conftest import run_usdrig, shared_data_dir
 from usdrig import api, demo
 from usdrig.checks.validate import errors, validate_file
 from usdrig.errors import InputError
 
-
-def run(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "usdrig", *args], capture_output=True, text=True, timeout=600
-    )
+run = run_usdrig
 
 
 @pytest.fixture(scope="module")

@@ -321,7 +321,8 @@ def rig(
     if limbs:
         # parts cut in limbs (usdrig.rig.limbs): say which, since the rig then
         # has more components than the file has parts
-        said = describe_limbs(components.component_source, tuple(map(tuple, limbs)))
+        source = components.component_source
+        said = describe_limbs((source[part], kind) for part, kind, _new in limbs)
         say(f"limbs inside one part, cut out: {said}")
     say(f"rigged: {rigged.n_joints} joints")
     context = _hooks.HookContext(

@@ -4,15 +4,13 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from pxr import Usd, UsdSkel
 
-from conftest import load_benchmark, wrapped_glb
+from conftest import load_benchmark, run_usdrig, wrapped_glb
 from usdrig import api, demo
 from usdrig.cli import FACING_CHOICES
 from usdrig.motion.trees import FACINGS, default_facing, model_facing, model_to_canonical
@@ -181,12 +179,7 @@ def test_a_half_turned_model_without_facing_swaps_its_sides(inputs, tmp_path: Pa
 def test_facing_the_up_axis_is_refused_in_one_line(inputs, tmp_path: Path) -> None:
     robot, walk = inputs
     out = tmp_path / "o.usda"
-    proc = subprocess.run(
-        [sys.executable, "-m", "usdrig", str(robot), str(walk), str(out), "--facing", "+Y"],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    proc = run_usdrig(robot, walk, out, "--facing", "+Y")
     assert proc.returncode != 0 and not out.exists()
     lines = [ln for ln in proc.stderr.strip().splitlines() if ln.startswith("usdrig: error")]
     assert len(lines) == 1 and "cannot face +Y" in lines[0], proc.stderr
@@ -219,12 +212,7 @@ def test_inspect_says_which_way_the_model_faces(shared_data: Path, tmp_path: Pat
     george = shared_data / "meshes" / "quaternius-mech" / "George.glb"
     glb = wrapped_glb(george, turn(-90), tmp_path / "george.glb")
     for path, expect in ((george, ("+Z", "convention")), (glb, ("-X", "mirror plane and feet"))):
-        proc = subprocess.run(
-            [sys.executable, "-m", "usdrig", "inspect", str(path), "--json"],
-            capture_output=True,
-            text=True,
-            timeout=600,
-        )
+        proc = run_usdrig("inspect", path, "--json")
         assert proc.returncode == 0, proc.stderr
         rep = json.loads(proc.stdout)
         assert (rep["facing"]["axis"], rep["facing"]["from"]) == expect

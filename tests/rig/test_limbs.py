@@ -9,8 +9,6 @@ arms and the chest; its boots and head are parts of their own.
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +16,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from conftest import load_benchmark
+from conftest import load_benchmark, run_usdrig
 from usdrig import api
 from usdrig.rig.build import RigOptions, rig_model
 from usdrig.rig.components import Model
@@ -189,20 +187,10 @@ def test_inspect_says_which_limbs_the_rig_will_cut_out(shared_data: Path) -> Non
     soldier = shared_data / "meshes" / "quaternius-modular-women" / "Soldier.glb"
     george = shared_data / "meshes" / "quaternius-mech" / "George.glb"
     for path, expect in ((soldier, ["arm", "arm", "leg", "leg"]), (george, [])):
-        proc = subprocess.run(
-            [sys.executable, "-m", "usdrig", "inspect", str(path), "--json"],
-            capture_output=True,
-            text=True,
-            timeout=600,
-        )
+        proc = run_usdrig("inspect", path, "--json")
         assert proc.returncode == 0, proc.stderr
         rep = json.loads(proc.stdout)
         assert sorted(x["limb"] for x in rep["limbs"]) == expect
-    text = subprocess.run(
-        [sys.executable, "-m", "usdrig", "inspect", str(soldier)],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    ).stdout
+    text = run_usdrig("inspect", soldier).stdout
     (line,) = [ln for ln in text.splitlines() if ln.strip().startswith("limbs to cut")]
     assert "2 arms" in line and "2 legs" in line

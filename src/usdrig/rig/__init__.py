@@ -20,7 +20,7 @@ if TYPE_CHECKING:
     from usdrig.rig.build import RigOptions, RigResult, rig_model
     from usdrig.rig.components import MODES, Model, split
     from usdrig.rig.contact import ContactGraph, contact_graph
-    from usdrig.rig.limbs import LimbSplit, split_limbs
+    from usdrig.rig.limbs import LimbSplit, find_limbs, split_limbs
     from usdrig.rig.rigged import Rig, rest_translations
     from usdrig.rig.sampling import Samples, sample_components
 
@@ -36,6 +36,7 @@ __all__, __getattr__, __dir__ = lazy_exports(
         "contact_graph": "usdrig.rig.contact",
         "LimbSplit": "usdrig.rig.limbs",
         "split_limbs": "usdrig.rig.limbs",
+        "find_limbs": "usdrig.rig.limbs",
         "Rig": "usdrig.rig.rigged",
         "rest_translations": "usdrig.rig.rigged",
         "RigOptions": "usdrig.rig.build",

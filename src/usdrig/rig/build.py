@@ -20,9 +20,9 @@ from usdrig.errors import InputError
 from usdrig.rig.clustering import Clustering, ClusterInput, Criteria, collapse
 from usdrig.rig.components import Model
 from usdrig.rig.contact import ContactGraph, contact_graph
-from usdrig.rig.limbs import split_limbs
+from usdrig.rig.limbs import find_limbs
 from usdrig.rig.narrowing import lateral_limbs, mirrored_groups
-from usdrig.rig.rigged import Rig, grounded_joints, hips_pivot
+from usdrig.rig.rigged import Rig, grounded_joints, hips_pivot, joint_depths
 from usdrig.rig.sampling import Samples, sample_components
 from usdrig.rig.symmetry import CENTRE, sides_twins_and_plane
 from usdrig.rig.tree import build_tree
@@ -132,8 +132,7 @@ def rig_model(model: Model, options: RigOptions | None = None) -> RigResult:
         # Legs and arms inside one part become parts of their own, sampled
         # again (usdrig.rig.limbs); the collapse keeps them apart from the rest.
         t0 = time.perf_counter()
-        _side, _twins, axis, mid = sides_twins_and_plane(samples.centroid, samples.area, diagonal)
-        limbs = split_limbs(model, samples, axis, mid, up, height)
+        limbs = find_limbs(model, samples)
         if limbs is not None:
             model = limbs.model
             c = model.n_components
@@ -310,10 +309,7 @@ def _short_name(path: str) -> str:
 
 def joining_subtree(parents: np.ndarray, nodes: np.ndarray) -> np.ndarray:
     """The joints of the smallest subtree of the joint tree that holds every joint of *nodes*."""
-    k = parents.size
-    depth = np.zeros(k, np.int64)
-    for j in range(k):
-        depth[j] = depth[parents[j]] + 1 if parents[j] >= 0 else 0
+    depth = joint_depths(parents)
     keep = set(int(n) for n in nodes)
     first = int(nodes[0])
     for n in nodes[1:].tolist():

@@ -51,7 +51,7 @@ from usdrig import tolerances
 from usdrig.errors import UsdrigError
 from usdrig.io.scene import Scene
 
-__all__ = ["MODES", "WELD_METHODS", "Model", "split", "weld"]
+__all__ = ["MODES", "WELD_METHODS", "Model", "split", "weld", "welded_corners"]
 
 MODES = ("islands", "prims")
 WELD_METHODS = ("grid", "distance")
@@ -181,16 +181,27 @@ def _unique_rows(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return ordered[new], inverse
 
 
-def _islands(points: np.ndarray, triangles: np.ndarray, weld_method: str) -> np.ndarray:
-    """(T,) island label per triangle, labels in no particular order."""
-    if triangles.shape[0] == 0:
-        return np.zeros(0, dtype=np.int64)
+def welded_corners(
+    points: np.ndarray, triangles: np.ndarray, weld_method: str = "grid"
+) -> tuple[np.ndarray, np.ndarray]:
+    """(T, 3) welded vertex of every triangle corner, and (P,) the scene point
+    whose position stands for each welded vertex (the islands' weld: tolerance
+    ``WELD_RELATIVE`` of the used points' diagonal)."""
     used, corner = np.unique(triangles, return_inverse=True)
     lo, hi = points[used].min(axis=0), points[used].max(axis=0)
     tol = tolerances.WELD_RELATIVE * float(np.linalg.norm(hi - lo))
     group = weld(points[used], tol, weld_method)
-    v = group[corner.reshape(-1, 3)]
-    n = int(group.max()) + 1
+    point = np.empty(int(group.max()) + 1 if group.size else 0, np.int64)
+    point[group] = used
+    return group[corner.reshape(-1, 3)], point
+
+
+def _islands(points: np.ndarray, triangles: np.ndarray, weld_method: str) -> np.ndarray:
+    """(T,) island label per triangle, labels in no particular order."""
+    if triangles.shape[0] == 0:
+        return np.zeros(0, dtype=np.int64)
+    v, point = welded_corners(points, triangles, weld_method)
+    n = point.shape[0]
     # Two edges per triangle connect all three corners.
     rows = np.concatenate([v[:, 0], v[:, 1]])
     cols = np.concatenate([v[:, 1], v[:, 2]])

@@ -38,6 +38,7 @@ turns; a smooth skin across it is left to skinning tools.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,11 +46,12 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from usdrig import tolerances
-from usdrig.rig.components import Model, weld
+from usdrig.rig.components import Model, welded_corners
 from usdrig.rig.narrowing import narrowing_start
 from usdrig.rig.sampling import Samples
+from usdrig.rig.symmetry import sides_twins_and_plane
 
-__all__ = ["LimbSplit", "describe_limbs", "split_limbs"]
+__all__ = ["LimbSplit", "describe_limbs", "find_limbs", "split_limbs"]
 
 # Ours: the bins at the start of an arm's narrow run that are more than this
 # many times the arm's median section cut the trunk's flank beside the armpit
@@ -72,6 +74,18 @@ class LimbSplit:
     apart: np.ndarray  # (C',) collapse apart codes: a split part's rest 2g, its limbs 2g + 1
     source: np.ndarray  # (C',) the input model's component each component came from
     limbs: tuple[tuple[int, str, int], ...]  # (input component, "leg" or "arm", new component)
+
+
+def find_limbs(model: Model, samples: Samples) -> LimbSplit | None:
+    """:func:`split_limbs` across the mirror plane the components' samples give
+    (:func:`usdrig.rig.symmetry.sides_twins_and_plane`), up the scene's up axis:
+    what the rig cuts (``usdrig.rig.build.rig_model``) and ``usdrig inspect``
+    reports."""
+    lo, hi = model.scene.bbox
+    diagonal = float(np.linalg.norm(hi - lo)) or 1.0
+    up = 2 if model.scene.up_axis == "Z" else 1
+    _sides, _twins, axis, mid = sides_twins_and_plane(samples.centroid, samples.area, diagonal)
+    return split_limbs(model, samples, axis, mid, up, float(hi[up] - lo[up]) or diagonal)
 
 
 def split_limbs(
@@ -148,13 +162,9 @@ class _Mesh:
     """The scene's triangles over welded vertices, for the sweeps over one part."""
 
     def __init__(self, points: np.ndarray, triangles: np.ndarray) -> None:
-        used, corner = np.unique(triangles, return_inverse=True)
-        lo, hi = points[used].min(axis=0), points[used].max(axis=0)
-        tol = tolerances.WELD_RELATIVE * float(np.linalg.norm(hi - lo))
-        group = weld(points[used], tol, "grid")  # the islands' weld
-        self.corners = group[corner.reshape(-1, 3)]  # (T, 3) welded vertex of each corner
-        self.vertices = np.zeros((int(group.max()) + 1 if group.size else 0, 3))
-        self.vertices[group] = points[used]  # one position of each welded vertex
+        corners, point = welded_corners(points, triangles)  # the islands' weld
+        self.corners = corners  # (T, 3) welded vertex of each corner
+        self.vertices = points[point]  # one position of each welded vertex
         a, b, c = (points[triangles[:, k]] for k in range(3))
         self.area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
         self.centre = (a + b + c) / 3.0
@@ -277,12 +287,12 @@ def _section_start(out: np.ndarray, across: np.ndarray, cut: float, width: float
     return cut
 
 
-def describe_limbs(sources: tuple[str, ...], limbs: tuple[tuple[int, str, int], ...]) -> str:
-    """ "PART: 2 arms; PART: 2 legs" for *limbs* (``LimbSplit.limbs``), parts
-    named by *sources* (``Model.component_source`` of the model before the split)."""
+def describe_limbs(limbs: Iterable[tuple[str, str]]) -> str:
+    """ "PART: 2 arms; PART: 2 legs" for (part, kind) pairs: the source path of
+    each part a limb was cut from and the limb's kind."""
     cut: dict[str, list[str]] = {}
-    for part, kind, _new in limbs:
-        cut.setdefault(sources[part], []).append(kind)
+    for part, kind in limbs:
+        cut.setdefault(part, []).append(kind)
     said = []
     for part, kinds in cut.items():
         counts = {k: kinds.count(k) for k in dict.fromkeys(kinds)}

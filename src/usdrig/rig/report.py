@@ -10,9 +10,9 @@ from usdrig.core.facing import model_facing
 from usdrig.io import load_scene
 from usdrig.io.options import DEFAULT_READ, ReadOptions
 from usdrig.rig.components import split
-from usdrig.rig.limbs import describe_limbs, split_limbs
+from usdrig.rig.limbs import describe_limbs, find_limbs
 from usdrig.rig.sampling import sample_components
-from usdrig.rig.symmetry import mirror_plane_scores, sides_twins_and_plane
+from usdrig.rig.symmetry import mirror_plane_scores
 
 
 def inspect_model(
@@ -71,9 +71,7 @@ def inspect_model(
     # options (usdrig.rig.limbs): the rig then has more components than this.
     rep["limbs"] = []
     if scene.triangles.shape[0] and model.n_components:
-        up = 2 if scene.up_axis == "Z" else 1
-        _s, _t, axis, mid = sides_twins_and_plane(samples.centroid, samples.area, diagonal)
-        found = split_limbs(model, samples, axis, mid, up, float(hi[up] - lo[up]) or diagonal)
+        found = find_limbs(model, samples)
         if found is not None:
             sources = model.component_source
             rep["limbs"] = [{"part": sources[c], "limb": kind} for c, kind, _k in found.limbs]
@@ -106,10 +104,8 @@ def format_report(rep: dict) -> str:
     if rep.get("facing", {}).get("axis"):
         lines.append(f"  faces           {rep['facing']['axis']} ({rep['facing']['from']})")
     if rep.get("limbs"):
-        parts = [x["part"] for x in rep["limbs"]]
-        sources = tuple(dict.fromkeys(parts))
-        limbs = tuple((sources.index(x["part"]), x["limb"], -1) for x in rep["limbs"])
-        lines.append(f"  limbs to cut    {describe_limbs(sources, limbs)}")
+        said = describe_limbs((x["part"], x["limb"]) for x in rep["limbs"])
+        lines.append(f"  limbs to cut    {said}")
     width = max([15, *map(len, rep["file_contents"])])
     for k, v in rep["file_contents"].items():
         lines.append(f"  {k:<{width}} {v}")

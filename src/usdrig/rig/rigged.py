@@ -57,6 +57,15 @@ class Rig:
         return out
 
 
+def joint_depths(parents: np.ndarray) -> np.ndarray:
+    """(K,) number of ancestors of each joint of a parents-first joint tree."""
+    depth = np.zeros(parents.shape[0], np.int64)
+    for j, p in enumerate(parents.tolist()):
+        if p >= 0:
+            depth[j] = depth[p] + 1
+    return depth
+
+
 def rest_translations(rig: Rig) -> np.ndarray:
     """(K, 3) float64 rest translation of every joint relative to its parent's pivot.
 

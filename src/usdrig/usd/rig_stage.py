@@ -49,7 +49,7 @@ from pxr import Kind, Sdf, Usd, UsdGeom, UsdSkel, Vt
 from usdrig.core.names import unique_identifiers, valid_identifier
 from usdrig.io.scene import Scene
 from usdrig.motion.animation import RigAnimation
-from usdrig.rig.rigged import Rig, rest_translations
+from usdrig.rig.rigged import Rig, joint_depths, rest_translations
 from usdrig.usd import schema
 from usdrig.usd import skel as usdskel
 from usdrig.usd.look import author_materials, mesh_look, texture_files
@@ -119,17 +119,6 @@ class _Meshes:
     prim_joint: np.ndarray  # (M,) the one joint of a rigid prim, -1 where several
 
 
-def _joint_depths(parents: np.ndarray) -> np.ndarray:
-    """(J,) number of ancestors of each joint."""
-    depth = np.zeros(parents.shape[0], np.int64)
-    for j, p in enumerate(parents.tolist()):
-        k = p
-        while k >= 0:
-            depth[j] += 1
-            k = int(parents[k])
-    return depth
-
-
 def _mesh_arrays(rig: Rig) -> _Meshes:
     """Split the scene into per-prim compact meshes, without a per-prim numpy pass."""
     scene = rig.model.scene
@@ -157,7 +146,7 @@ def _mesh_arrays(rig: Rig) -> _Meshes:
     group_prim = corner_prim[first_corner]
     # A point shared by triangles of several joints follows the one nearest
     # the root (then the lowest index): the seam of a split limb stretches.
-    depth = _joint_depths(np.asarray(rig.joint_parents, np.int64))
+    depth = joint_depths(rig.joint_parents)
     n_joints = max(int(depth.shape[0]), 1)
     rank_key = depth[corner_joint] * n_joints + corner_joint
     group_key = np.full(first_corner.shape[0], np.iinfo(np.int64).max)
