@@ -706,3 +706,22 @@ def test_no_arm_joint_hangs_below_a_leg_joint(shared_data, model: str) -> None:
         while p >= 0:
             assert _limb_class(src[p]) != "leg", (an.rig.joint_names[t], s, src[p])
             p = int(par[p])
+
+
+def test_an_arm_that_does_not_reach_the_ground_is_no_leg(shared_data) -> None:
+    """The KayKit Barbarian's right arm, its two-handed axe hanging at its side,
+    bends at its elbow since one-part arms are cut there (usdrig.rig.elbows); in
+    the kick's chosen pose its branch then cost less on the clip's raised right
+    leg (33.4) than on its arm (36.4), and the arm followed the hips (semantic
+    agreement 0.734). A model that stands on legs has them among its limbs that
+    reach the ground: the arm takes the clip's right arm."""
+    model = shared_data / "meshes" / "kaykit-adventurers" / "Barbarian.glb"
+    details = rig_model(split(load_scene(model), "islands"))
+    an = animate(details, load_motion(shared_data / "motion" / "clips" / "bandai_kick.bvh"))
+    src = dict(zip(an.rig.joint_names, an.mapping.source_names, strict=True))
+    arm = [n for n in an.rig.joint_names if "ArmRight" in n or "2H_Axe" in n]
+    assert len(arm) >= 3, an.rig.joint_names  # the arm, its forearm, the axe
+    driven = [src[n] for n in arm if src[n]]
+    assert driven, src
+    for name in driven:
+        assert joint_side(name) == "R" and "Leg" not in name and "Toe" not in name, src

@@ -515,11 +515,24 @@ def _branch_choices(
         and not any(bool(rig.grounded[int(b[-1])]) for b in r_br if r_limb[int(b[-1])] >= 0)
         and any(not motion.grounded[int(b[-1])] and m_side[int(b[-1])] != 0 for b in m_br)
     )
+    # Ours: and a model that stands on legs has them among its limbs that reach
+    # the ground: a limb none of whose parts does is no leg (the KayKit
+    # Barbarian's right arm, its two-handed axe hanging at its side, had cost
+    # less on the kick's raised right leg than on its arm once the arm had an
+    # elbow: 33.4 against 36.4).
+    limb_grounded = np.zeros(rig.n, bool)
+    if rig.grounded is not None:
+        for j in range(rig.n):
+            if rig.grounded[j] and r_limb[j] >= 0:
+                limb_grounded[int(r_limb[j])] = True
+    walking = bool(limb_grounded.any()) and motion.grounded is not None
     for i, rb in enumerate(r_br):
         choice = (np.inf, -1, [])
         costs: list[tuple[float, int]] = []
         want = forced.get(rig.names[int(rb[-1])])
         side = _branch_side(rb, r_side, r_limb)
+        first = int(r_limb[int(rb[-1])])
+        no_leg = walking and first >= 0 and not limb_grounded[first]
         strict = rig.tips is not None and motion.tips is not None and side in clip_sides
         for j, mb in enumerate(m_br):
             c = base[np.ix_(rb, mb)] + a2 * np.abs(r_along[i][:, None] - m_along[j][None, :])
@@ -551,7 +564,7 @@ def _branch_choices(
             elif (
                 q < choice[0] - 1e-12
                 and (not strict or m_side[int(mb[-1])] == side)
-                and not (legless and bool(motion.grounded[int(mb[-1])]))
+                and not ((legless or no_leg) and bool(motion.grounded[int(mb[-1])]))
             ):
                 choice = (q, j, pairs)
         best.append(choice)

@@ -20,6 +20,7 @@ from usdrig.errors import InputError
 from usdrig.rig.clustering import Clustering, ClusterInput, Criteria, collapse
 from usdrig.rig.components import Model
 from usdrig.rig.contact import ContactGraph, contact_graph
+from usdrig.rig.elbows import find_elbows
 from usdrig.rig.limbs import find_limbs
 from usdrig.rig.narrowing import lateral_limbs, mirrored_groups
 from usdrig.rig.rigged import Rig, grounded_joints, hips_pivot, joint_depths
@@ -63,6 +64,8 @@ class RigOptions:
     narrowing: bool = True
     # Split the legs and arms a one-piece body holds out of its part (usdrig.rig.limbs).
     limbs: bool = True
+    # Cut one-part arms at the elbow, rigging twice (usdrig.rig.elbows).
+    elbows: bool = True
     seed: int = 0
 
 
@@ -92,8 +95,19 @@ def cluster_input(graph: ContactGraph, samples: Samples, diagonal: float) -> Clu
 
 
 def _apart_columns(*codes: np.ndarray | None) -> np.ndarray | None:
-    """The collapse's apart groups from several sets, one column each (None if none)."""
-    cols = [c for c in codes if c is not None]
+    """The collapse's apart groups from several sets, one column each (None if none).
+
+    Each set numbers its groups from 0 (codes 2g and 2g + 1); the collapse reads
+    a group by its number whatever the column, so each set's numbers follow the
+    previous sets' (two sets' group 0 would otherwise be one group)."""
+    cols: list[np.ndarray] = []
+    used = 0
+    for c in codes:
+        if c is None:
+            continue
+        for col in c.reshape(c.shape[0], -1).T:
+            cols.append(np.where(col >= 0, col + 2 * used, -1))
+            used += int(col.max()) // 2 + 1 if (col >= 0).any() else 0
     return None if not cols else cols[0] if len(cols) == 1 else np.column_stack(cols)
 
 
@@ -123,10 +137,6 @@ def rig_model(model: Model, options: RigOptions | None = None) -> RigResult:
         model, budget=opts.sample_budget, min_per_component=opts.min_samples, seed=opts.seed
     )
     t["sampling"] = time.perf_counter() - t0
-    lo, hi = model.scene.bbox
-    diagonal = float(np.linalg.norm(hi - lo)) or 1.0
-    up = 2 if model.scene.up_axis == "Z" else 1
-    height = float(hi[up] - lo[up]) or diagonal
     limbs = None
     if opts.symmetry and opts.limbs:
         # Legs and arms inside one part become parts of their own, sampled
@@ -135,25 +145,68 @@ def rig_model(model: Model, options: RigOptions | None = None) -> RigResult:
         limbs = find_limbs(model, samples)
         if limbs is not None:
             model = limbs.model
-            c = model.n_components
             samples = sample_components(
                 model, budget=opts.sample_budget, min_per_component=opts.min_samples, seed=opts.seed
             )
         t["limbs"] = time.perf_counter() - t0
+    limb_info = [] if limbs is None else [(int(c), k, int(n)) for c, k, n in limbs.limbs]
+    cut_apart = None if limbs is None else limbs.apart
+    res = _rig_parts(model, samples, opts, cut_apart, limb_info, t)
+    if opts.symmetry and opts.elbows:
+        # One-part arms bend at the elbow (usdrig.rig.elbows): the cut needs the
+        # rig's limbs, so the model is rigged again with the forearms apart.
+        t0 = time.perf_counter()
+        elbows = find_elbows(res.rig, res.samples, res.graph)
+        if elbows is not None:
+            model = elbows.model
+            samples = sample_components(
+                model, budget=opts.sample_budget, min_per_component=opts.min_samples, seed=opts.seed
+            )
+            input_of = np.arange(elbows.source.shape[0]) if limbs is None else limbs.source
+            limb_info = [(c, k, int(elbows.rest[n])) for c, k, n in limb_info]
+            limb_info += [(int(input_of[a]), "forearm", f) for a, f in elbows.arms]
+            both = _apart_columns(
+                None if cut_apart is None else cut_apart[elbows.source], elbows.apart
+            )
+            t["elbows"] = time.perf_counter() - t0
+            res = _rig_parts(model, samples, opts, both, limb_info, t)
+        else:
+            t["elbows"] = time.perf_counter() - t0
+    return res
+
+
+def _rig_parts(
+    model: Model,
+    samples: Samples,
+    opts: RigOptions,
+    cut_apart: np.ndarray | None,
+    limb_info: list[tuple[int, str, int]],
+    t: dict,
+) -> RigResult:
+    """The contact graph, clustering, tree and skin of *model*: :func:`rig_model`
+    after its cuts. *cut_apart*: (C,) or (C, K) collapse apart codes of the parts
+    cut out of one part (odd: the piece cut out), None without cuts; stage
+    seconds are added to *t*."""
+    c = model.n_components
+    lo, hi = model.scene.bbox
+    diagonal = float(np.linalg.norm(hi - lo)) or 1.0
+    up = 2 if model.scene.up_axis == "Z" else 1
+    height = float(hi[up] - lo[up]) or diagonal
     t0 = time.perf_counter()
     graph = contact_graph(model, samples, epsilon=opts.epsilon)
-    t["contact_graph"] = time.perf_counter() - t0
+    t["contact_graph"] = t.get("contact_graph", 0.0) + time.perf_counter() - t0
     t0 = time.perf_counter()
     inp = cluster_input(graph, samples, diagonal)
     preset = model.scene.prims.groups[model.component_prim] if opts.prim_groups else None
-    if preset is not None and limbs is not None:
-        # a limb split out of its part leaves the part's rigid group: the
+    if preset is not None and cut_apart is not None:
+        # a limb cut out of its part leaves the part's rigid group: the
         # group's merges come before the apart groups are checked
-        preset = np.where((limbs.apart >= 0) & (limbs.apart % 2 == 1), -1, preset)
+        cut = cut_apart.reshape(c, -1)
+        preset = np.where(((cut >= 0) & (cut % 2 == 1)).any(axis=1), -1, preset)
     side = None
     apart = None
     twins = None
-    limb_apart = None if limbs is None else limbs.apart
+    limb_apart = cut_apart
     if opts.symmetry:
         side, twins, axis, mid = sides_twins_and_plane(samples.centroid, samples.area, diagonal)
     high = None
@@ -182,7 +235,7 @@ def rig_model(model: Model, options: RigOptions | None = None) -> RigResult:
         # twins collapsing together (usdrig.rig.clustering.collapse's twins).
         high = collapse(inp, opts.high, preset=preset, sides=side, apart=both, twins=twins)
     low = collapse(inp, opts.low, start=high, apart=both, twins=twins)
-    t["clustering"] = time.perf_counter() - t0
+    t["clustering"] = t.get("clustering", 0.0) + time.perf_counter() - t0
     t0 = time.perf_counter()
     weight = np.maximum(graph.touch.sum(axis=1).astype(np.float64), 1.0)
     central = None
@@ -211,7 +264,7 @@ def rig_model(model: Model, options: RigOptions | None = None) -> RigResult:
     trunk_pieces: list[int] = []
     if apart is not None:
         trunk_pieces = np.flatnonzero((apart >= 0) & (apart % 2 == 0)).tolist()
-    t["tree"] = time.perf_counter() - t0
+    t["tree"] = t.get("tree", 0.0) + time.perf_counter() - t0
     rig = Rig(
         model=model,
         joint_names=tuple(names),
@@ -229,7 +282,7 @@ def rig_model(model: Model, options: RigOptions | None = None) -> RigResult:
             "epsilon": opts.epsilon,
             "root_component": tree.root_node,
             "trunk_components": trunk_pieces,
-            "limbs": [] if limbs is None else [list(x) for x in limbs.limbs],
+            "limbs": [list(x) for x in limb_info],
         },
     )
     root = hips_root(rig, samples.area)

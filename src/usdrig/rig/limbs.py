@@ -128,34 +128,52 @@ def split_limbs(
         pieces += [(c, "leg", t) for t in legs] + [(c, "arm", t) for t in arms]
     if not pieces:
         return None
+    out, source, new_rest, new_piece = cut_out(model, [t for _c, _k, t in pieces])
+    apart = np.full(out.n_components, -1, np.int64)
+    split_parts = sorted({c for c, _k, _t in pieces})
+    for g, c in enumerate(split_parts):
+        apart[new_rest[c]] = 2 * g
+    limbs = []
+    for k, (c, kind, _t) in enumerate(pieces):
+        apart[new_piece[k]] = 2 * split_parts.index(c) + 1
+        limbs.append((c, kind, int(new_piece[k])))
+    return LimbSplit(model=out, apart=apart, source=source, limbs=tuple(limbs))
+
+
+def cut_out(
+    model: Model, pieces: list[np.ndarray]
+) -> tuple[Model, np.ndarray, np.ndarray, np.ndarray]:
+    """*model* with each of *pieces* (triangle ids, disjoint, each inside one
+    component) a component of its own.
+
+    Returns the new model (components numbered by first triangle, as
+    :func:`usdrig.rig.components.split` numbers them), the (C',) component of
+    *model* each new component came from, the (C,) new component of what is
+    left of each component of *model* (-1 where its triangles all went to
+    pieces) and the new component of each piece.
+    """
     n = model.n_components
     label = model.tri_component.copy()
-    for k, (_c, _kind, t) in enumerate(pieces):
+    for k, t in enumerate(pieces):
         label[t] = n + k
-    # numbered by first triangle, as usdrig.rig.components.split numbers components
     uniq, first, inverse = np.unique(label, return_index=True, return_inverse=True)
     rank = np.empty(uniq.shape[0], np.int64)
     rank[np.argsort(first)] = np.arange(uniq.shape[0])
     new = np.full(n + len(pieces), -1, np.int64)
     new[uniq] = rank
-    old = np.array([u if u < n else pieces[u - n][0] for u in uniq.tolist()], np.int64)
+    old = np.array(
+        [u if u < n else int(model.tri_component[pieces[u - n][0]]) for u in uniq.tolist()],
+        np.int64,
+    )
     source = np.empty(uniq.shape[0], np.int64)
     source[rank] = old
-    apart = np.full(uniq.shape[0], -1, np.int64)
-    split_parts = sorted({c for c, _k, _t in pieces})
-    for g, c in enumerate(split_parts):
-        apart[new[c]] = 2 * g
-    limbs = []
-    for k, (c, kind, _t) in enumerate(pieces):
-        apart[new[n + k]] = 2 * split_parts.index(c) + 1
-        limbs.append((c, kind, int(new[n + k])))
     out = Model(
         scene=model.scene,
         mode=model.mode,
         tri_component=rank[inverse.reshape(-1)],
         component_prim=model.component_prim[source],
     )
-    return LimbSplit(model=out, apart=apart, source=source, limbs=tuple(limbs))
+    return out, source, new[:n], new[n:]
 
 
 class _Mesh:

@@ -1,0 +1,111 @@
+"""Elbows inside one-part arms (usdrig.rig.elbows), on the voxel figure of
+tests/rig/test_limbs.py: its T-posed arms are cut out of its torso, and an arm
+long enough to bend is cut again at the elbow."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import load_benchmark
+from usdrig.io import load_scene
+from usdrig.rig.build import RigOptions, _apart_columns, rig_model
+from usdrig.rig.components import split
+from usdrig.rig.elbows import ELBOW_AT
+
+figure = load_benchmark("bench_limbs").figure
+
+
+def _x_extent(rig, component: int) -> tuple[float, float]:
+    m = rig.model
+    p = m.scene.points[m.scene.triangles[m.tri_component == component]].reshape(-1, 3)
+    return float(p[:, 0].min()), float(p[:, 0].max())
+
+
+def test_an_arm_seven_times_as_long_as_thick_bends_at_its_elbow() -> None:
+    rig = rig_model(figure(arm=7)).rig
+    kinds = sorted(kind for _c, kind, _n in rig.info["limbs"])
+    assert kinds == ["arm", "arm", "forearm", "forearm", "leg", "leg"]
+    arms = {n for _c, kind, n in rig.info["limbs"] if kind == "arm"}
+    for _c, kind, n in rig.info["limbs"]:
+        if kind != "forearm":
+            continue
+        lo, hi = _x_extent(rig, n)
+        # the arm runs 7 voxels out from the torso's side (x = 7 or x = 1); the
+        # forearm starts at 0.42 of it, on the voxel boundary past the cut
+        if lo > 4.0:
+            assert lo == pytest.approx(7.0 + np.ceil(ELBOW_AT * 7.0)) and hi == pytest.approx(14.0)
+        else:
+            assert hi == pytest.approx(1.0 - np.ceil(ELBOW_AT * 7.0)) and lo == pytest.approx(-6.0)
+        # its joint hangs from the upper arm's, the piece left of the arm
+        j = rig.component_joint[n]
+        parent = rig.joint_parents[j]
+        upper = [a for a in arms if rig.component_joint[a] == parent]
+        assert len(upper) == 1
+        # and pivots where the two meet, at the cut
+        assert abs(rig.joint_positions[j][0] - (lo if lo > 4.0 else hi)) <= 1.0
+
+
+def test_a_stub_arm_does_not_bend_and_the_option_turns_the_cut_off() -> None:
+    # four voxels long, two thick: 2.0 times as long as thick, under 2.2
+    stub = rig_model(figure(arm=4)).rig
+    assert "forearm" not in {kind for _c, kind, _n in stub.info["limbs"]}
+    off = rig_model(figure(arm=7), RigOptions(elbows=False)).rig
+    assert "forearm" not in {kind for _c, kind, _n in off.info["limbs"]}
+    assert off.n_joints == stub.n_joints  # the same figure's joints but the two elbows
+    assert rig_model(figure(arm=7)).rig.n_joints == off.n_joints + 2
+
+
+def test_the_cut_is_the_same_on_the_figure_moved_and_in_another_run() -> None:
+    a = rig_model(figure(arm=7)).rig
+    b = rig_model(figure(arm=7, offset=(30.0, 5.0, -2.0))).rig
+    assert a.joint_names == b.joint_names
+    assert np.array_equal(a.component_joint, b.component_joint)
+    assert np.allclose(a.joint_positions + np.array([30.0, 5.0, -2.0]), b.joint_positions)
+    again = rig_model(figure(arm=7)).rig
+    assert np.array_equal(a.joint_positions, again.joint_positions)
+
+
+def test_each_set_of_apart_groups_keeps_its_own_group_numbers() -> None:
+    # two sets that both number their groups from 0: the collapse reads a group
+    # by its number, so the second set's groups follow the first's
+    first = np.array([0, 1, -1, -1])
+    second = np.array([-1, 0, 1, 0])
+    both = _apart_columns(first, None, second)
+    assert both.shape == (4, 2)
+    assert both[:, 0].tolist() == [0, 1, -1, -1]
+    assert both[:, 1].tolist() == [-1, 2, 3, 2]
+    # a (C, K) set counts as K sets
+    three = _apart_columns(np.column_stack([first, second]), first)
+    assert three[:, 2].tolist() == [4, 5, -1, -1]
+    assert _apart_columns(None, None) is None
+    assert _apart_columns(first).tolist() == first.tolist()
+
+
+@pytest.mark.parametrize(
+    ("model", "elbows"),
+    [
+        ("quaternius-platformer/Character.glb", 2),
+        ("kaykit-adventurers/Knight.glb", 2),
+        ("kaykit-adventurers/Barbarian.glb", 2),
+        ("quaternius-modular-women/Soldier.glb", 2),
+        ("quaternius-modular-women/Medieval.glb", 2),
+        # block arms, which their artists do not bend (2.07 and 1.62 times as
+        # long as thick), and a robot with gun barrels for arms
+        ("kenney-mini/character-male-a.glb", 0),
+        ("kenney-platformer/character.glb", 0),
+        ("quaternius-cyberpunk/Enemy_Large_Gun.glb", 0),
+    ],
+)
+def test_the_shared_characters_whose_artists_bend_their_one_part_arms(
+    shared_data, model: str, elbows: int
+) -> None:
+    rig = rig_model(split(load_scene(shared_data / "meshes" / model))).rig
+    forearms = [n for _c, kind, n in rig.info["limbs"] if kind == "forearm"]
+    assert len(forearms) == elbows
+    for n in forearms:
+        # a forearm's joint hangs from an arm's joint off the mirror plane, and
+        # nothing else shares the forearm's joint
+        j = rig.component_joint[n]
+        assert rig.joint_parents[j] > 0
+        assert (rig.component_joint == j).sum() == 1
