@@ -13,7 +13,7 @@ from usdrig.motion.animate import animate, low_resolution_tree
 from usdrig.motion.frame import joint_side, reference_positions
 from usdrig.motion.kinematics import world_positions
 from usdrig.motion.retarget import _descendant_matrix, _limb_joints, _turn_start
-from usdrig.rig.build import rig_model
+from usdrig.rig.build import RigOptions, rig_model
 from usdrig.rig.components import split
 
 
@@ -204,10 +204,12 @@ def test_a_toys_one_part_arms_point_along_the_clips_whole_arm(shared_data) -> No
     clip arm's first joints, it turns like the arm (not the clavicle above it) and
     points from the arm joint to the arm's end sites. Without joint limits (which the
     geometry sets), its direction follows the clip's within a few degrees; before,
-    it pointed from the clavicle to the elbow, 42 degrees off in the CMU walk."""
+    it pointed from the clavicle to the elbow, 42 degrees off in the CMU walk. (The
+    rig now cuts these arms at the elbow, usdrig.rig.elbows; without that cut they
+    are the one-part arms this is about.)"""
     model = shared_data / "meshes" / "quaternius-platformer" / "Character.glb"
     clip = load_motion(shared_data / "motion" / "clips" / "cmu_12_01_walk.bvh")
-    details = rig_model(split(load_scene(model), "islands"))
+    details = rig_model(split(load_scene(model), "islands"), RigOptions(elbows=False))
     an = animate(details, clip, joint_limits="none")
     rig, rf, sk = an.rig, an.rig_frame, clip.skeleton
     names = dict(zip(rig.joint_names, an.mapping.source_names, strict=True))

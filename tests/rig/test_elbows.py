@@ -104,8 +104,31 @@ def test_the_shared_characters_whose_artists_bend_their_one_part_arms(
     forearms = [n for _c, kind, n in rig.info["limbs"] if kind == "forearm"]
     assert len(forearms) == elbows
     for n in forearms:
-        # a forearm's joint hangs from an arm's joint off the mirror plane, and
-        # nothing else shares the forearm's joint
+        # a forearm's joint hangs from its upper arm's, the rest of the part it
+        # was cut from (the same prim of the file), which is no root
         j = rig.component_joint[n]
-        assert rig.joint_parents[j] > 0
-        assert (rig.component_joint == j).sum() == 1
+        parent = rig.joint_parents[j]
+        assert parent > 0
+        same_prim = rig.model.component_prim == rig.model.component_prim[n]
+        assert (rig.component_joint[same_prim] == parent).any()
+
+
+def test_the_quaternius_characters_arms_bend_with_the_kicks_elbows(shared_data) -> None:
+    """In the Bandai kick's guard the fists come up: the upper arms take the clip's
+    upper arms and the forearms (with the fists) its lower arms."""
+    from usdrig.io import load_motion
+    from usdrig.motion.animate import animate
+
+    model = shared_data / "meshes" / "quaternius-platformer" / "Character.glb"
+    details = rig_model(split(load_scene(model)))
+    an = animate(details, load_motion(shared_data / "motion" / "clips" / "bandai_kick.bvh"))
+    rig = an.rig
+    src = dict(zip(rig.joint_names, an.mapping.source_names, strict=True))
+    forearms = [n for _c, kind, n in details.rig.info["limbs"] if kind == "forearm"]
+    assert len(forearms) == 2
+    for n in forearms:
+        name = details.rig.joint_names[details.rig.component_joint[n]]
+        j = rig.joint_names.index(name)
+        parent = rig.joint_names[rig.joint_parents[j]]
+        assert src[name].startswith("LowerArm_"), src
+        assert src[parent] == src[name].replace("LowerArm_", "UpperArm_"), src

@@ -85,7 +85,8 @@ def test_the_rig_gives_each_limb_its_own_joint_off_the_rest() -> None:
     model = figure()
     res = rig_model(model)
     rig = res.rig
-    info = rig.info["limbs"]
+    # (the arms are cut again at the elbow: tests/rig/test_elbows.py)
+    info = [x for x in rig.info["limbs"] if x[1] != "forearm"]
     assert len(info) == 4
     joints = {rig.component_joint[k] for _c, _kind, k in info}
     assert len(joints) == 4
@@ -129,12 +130,19 @@ def test_a_modular_woman_walks_with_her_legs_and_arms(
         src_joint = mapping.source[j]
         assert src_joint >= 0, f"{kind} joint {rig.joint_names[j]} follows its parent"
         driven[(kind, side)] = mapping.motion_joints[src_joint]
-    assert driven == {
+    assert {k: v for k, v in driven.items() if k[0] == "leg"} == {
         ("leg", "Left"): "LeftUpLeg",
         ("leg", "Right"): "RightUpLeg",
-        ("arm", "Left"): "LeftArm",
-        ("arm", "Right"): "RightArm",
     }
+    # her arms are cut again at the elbow (usdrig.rig.elbows): the upper arm takes
+    # the clip's upper arm, or its clavicle where the walk's positions put it there
+    # (the Soldier), and the forearm the clip joint below it
+    for side in ("Left", "Right"):
+        upper, fore = driven[("arm", side)], driven[("forearm", side)]
+        assert (upper, fore) in {
+            (f"{side}Arm", f"{side}ForeArm"),
+            (f"{side}Shoulder", f"{side}Arm"),
+        }
 
 
 @settings(max_examples=12, deadline=None, derandomize=True)

@@ -217,7 +217,14 @@ def test_info_and_timings(rigged) -> None:
     assert info["contact_edges"] == res.graph.n_contact
     assert info["proximity_edges"] == res.graph.n_proximity
     assert info["pieces_before_repair"] == res.graph.pieces_before_repair
-    assert set(res.timings) == {"sampling", "limbs", "contact_graph", "clustering", "tree"}
+    assert set(res.timings) == {
+        "sampling",
+        "limbs",
+        "contact_graph",
+        "clustering",
+        "tree",
+        "elbows",
+    }
     assert all(v >= 0 for v in res.timings.values())
     json.dumps(info)  # JSON-able, for reports
 

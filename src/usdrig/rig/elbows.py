@@ -62,7 +62,7 @@ import numpy as np
 from usdrig import tolerances
 from usdrig.rig.components import Model
 from usdrig.rig.contact import CONTACT, ContactGraph
-from usdrig.rig.limbs import _Mesh, cut_out
+from usdrig.rig.limbs import cut_out
 from usdrig.rig.rigged import Rig, grounded_joints
 from usdrig.rig.sampling import Samples
 from usdrig.rig.symmetry import CENTRE, sides_twins_and_plane
@@ -113,7 +113,7 @@ def find_elbows(rig: Rig, samples: Samples, graph: ContactGraph) -> ElbowSplit |
     cj = rig.component_joint
     contact = graph.edges[graph.kind == CONTACT]
     ends = cj[contact]
-    mesh = _Mesh(model.scene.points, model.scene.triangles)
+    mesh = _Triangles(model.scene.points, model.scene.triangles)
     order = np.argsort(model.tri_component, kind="stable")
     starts = np.searchsorted(model.tri_component[order], np.arange(model.n_components + 1))
     min_length = tolerances.LOW_RES_MIN_LENGTH * diagonal
@@ -136,7 +136,7 @@ def find_elbows(rig: Rig, samples: Samples, graph: ContactGraph) -> ElbowSplit |
         if forearm is None:
             continue
         upper = np.setdiff1d(tris, forearm)
-        if not all(mesh.worth(x, 0.0, min_length) for x in (upper, forearm)):
+        if not all(mesh.length(x) >= min_length for x in (upper, forearm)):
             continue
         found.append((a, forearm, float(np.sign(samples.centroid[a, axis] - mid))))
     if not ({s for _a, _f, s in found} >= {-1.0, 1.0}):
@@ -152,13 +152,35 @@ def find_elbows(rig: Rig, samples: Samples, graph: ContactGraph) -> ElbowSplit |
     return ElbowSplit(model=out, apart=apart, source=source, rest=new_rest, arms=tuple(arms))
 
 
+class _Triangles:
+    """The scene's triangles, read one arm part at a time (positions only: no
+    weld of the whole scene, which costs more than the cut on a big model)."""
+
+    def __init__(self, points: np.ndarray, triangles: np.ndarray) -> None:
+        self.points = points
+        self.triangles = triangles
+
+    def vertices(self, tris: np.ndarray) -> np.ndarray:
+        """The triangles' distinct corner positions (a seam's copies once)."""
+        return np.unique(self.points[np.unique(self.triangles[tris])], axis=0)
+
+    def centres(self, tris: np.ndarray) -> np.ndarray:
+        return self.points[self.triangles[tris]].mean(axis=1)
+
+    def length(self, tris: np.ndarray) -> float:
+        """The diagonal of the triangles' bounding box."""
+        if tris.size == 0:
+            return 0.0
+        return float(np.linalg.norm(np.ptp(self.vertices(tris), axis=0)))
+
+
 def _forearm(
-    mesh: _Mesh, tris: np.ndarray, pivot: np.ndarray, up: int, facing: int
+    mesh: _Triangles, tris: np.ndarray, pivot: np.ndarray, up: int, facing: int
 ) -> np.ndarray | None:
     """The triangles of one arm part beyond its elbow, or None when the part is no
     arm to bend (too stubby, rising, or reaching forward). *pivot*: where the
     arm's joint meets its parent, which marks the shoulder's end."""
-    pts = mesh.vertices[np.unique(mesh.corners[tris])]
+    pts = mesh.vertices(tris)
     if pts.shape[0] < 4:
         return None
     c = pts - pts.mean(axis=0)
@@ -174,5 +196,5 @@ def _forearm(
         return None
     t = c @ along
     cut = float(t.min()) + ELBOW_AT * float(np.ptp(t))
-    centre = (mesh.centre[tris] - pts.mean(axis=0)) @ along
+    centre = (mesh.centres(tris) - pts.mean(axis=0)) @ along
     return tris[centre >= cut]
