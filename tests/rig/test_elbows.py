@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from conftest import load_benchmark
 from usdrig.io import load_scene
@@ -32,11 +34,13 @@ def test_an_arm_seven_times_as_long_as_thick_bends_at_its_elbow() -> None:
             continue
         lo, hi = _x_extent(rig, n)
         # the arm runs 7 voxels out from the torso's side (x = 7 or x = 1); the
-        # forearm starts at 0.42 of it, on the voxel boundary past the cut
+        # forearm starts on the first voxel with a triangle past 0.42 of it (a
+        # voxel face's two triangles have their middles 1/3 and 2/3 across it)
+        first = np.ceil(ELBOW_AT * 7.0 - 2.0 / 3.0)
         if lo > 4.0:
-            assert lo == pytest.approx(7.0 + np.ceil(ELBOW_AT * 7.0)) and hi == pytest.approx(14.0)
+            assert lo == pytest.approx(7.0 + first) and hi == pytest.approx(14.0)
         else:
-            assert hi == pytest.approx(1.0 - np.ceil(ELBOW_AT * 7.0)) and lo == pytest.approx(-6.0)
+            assert hi == pytest.approx(1.0 - first) and lo == pytest.approx(-6.0)
         # its joint hangs from the upper arm's, the piece left of the arm
         j = rig.component_joint[n]
         parent = rig.joint_parents[j]
@@ -132,3 +136,29 @@ def test_the_quaternius_characters_arms_bend_with_the_kicks_elbows(shared_data) 
         parent = rig.joint_names[rig.joint_parents[j]]
         assert src[name].startswith("LowerArm_"), src
         assert src[parent] == src[name].replace("LowerArm_", "UpperArm_"), src
+
+
+@settings(max_examples=6, deadline=None, derandomize=True)
+@given(
+    arm=st.integers(5, 9),
+    gap=st.sampled_from([2, 4]),
+    dx=st.floats(-50.0, 50.0),
+    dy=st.floats(-50.0, 50.0),
+)
+def test_any_such_arm_bends_at_the_same_share_of_its_length(
+    arm: int, gap: int, dx: float, dy: float
+) -> None:
+    """Arms 5 to 9 voxels long, two thick (2.5 to 4.5 times as long as thick), on
+    figures of either crotch width, anywhere: the forearm is the arm's triangles whose
+    middles lie beyond 0.42 of its length, on both sides alike."""
+    rig = rig_model(figure(arm=arm, gap=gap, offset=(dx, dy, 0.0))).rig
+    forearms = [n for _c, kind, n in rig.info["limbs"] if kind == "forearm"]
+    assert len(forearms) == 2
+    side = 4 + gap // 2 + 2  # the torso's right side; the plane is x = 4
+    # the first voxel with a triangle past the cut: a voxel face's two triangles
+    # have their middles a third and two thirds of the way across it
+    first = int(np.ceil(ELBOW_AT * arm - 2.0 / 3.0))
+    ends = sorted(_x_extent(rig, n) for n in forearms)
+    assert ends[1] == pytest.approx((side + first + dx, side + arm + dx), abs=1e-6)
+    mirrored = (8 - ends[1][1] + 2 * dx, 8 - ends[1][0] + 2 * dx)
+    assert ends[0] == pytest.approx(mirrored, abs=1e-6)
