@@ -5,8 +5,9 @@ over shared lattice corners, so each region is one connected, welded part):
 trousers holding both legs and the hips, a torso holding both T-posed arms,
 boots and a head of their own. The tests use it; run as a script, it times
 ``split_limbs`` on the figure subdivided to about 16 thousand, 250 thousand
-and a million triangles, against the islands split of the same scene (median
-of three, this process).
+and a million triangles, against the islands split of the same scene, and
+the whole ``rig_model`` with and without the elbows (usdrig.rig.elbows, which
+rig the figure twice) (medians of three, this process).
 
 Run: ``python benchmarks/bench_limbs.py``.
 """
@@ -19,6 +20,7 @@ import time
 import numpy as np
 
 from usdrig.io.scene import PrimInfo, Scene
+from usdrig.rig.build import RigOptions, rig_model
 from usdrig.rig.components import Model, split
 from usdrig.rig.limbs import split_limbs
 from usdrig.rig.sampling import sample_components
@@ -158,6 +160,25 @@ def main() -> int:
         a, b = statistics.median(t_split), statistics.median(t_limbs)
         kinds = "none" if found is None else ", ".join(k for _c, k, _n in found.limbs)
         print(f"| {scene.triangles.shape[0]:,} | {a:.2f} s | {b:.2f} s | {b / a:.1f} | {kinds} |")
+    # The elbows (usdrig.rig.elbows) rig the figure twice: the whole rig with and
+    # without them, in the same process.
+    print()
+    print("| triangles | rig_model | without the elbows | ratio | joints |")
+    print("| ---: | ---: | ---: | ---: | --- |")
+    for times in (2, 4, 5):
+        model = split(subdivided(figure(), times))
+        with_, without, joints = [], [], ""
+        for _ in range(3):
+            t0 = time.perf_counter()
+            a_rig = rig_model(model).rig
+            with_.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            b_rig = rig_model(model, RigOptions(elbows=False)).rig
+            without.append(time.perf_counter() - t0)
+            joints = f"{a_rig.n_joints} / {b_rig.n_joints}"
+        a, b = statistics.median(with_), statistics.median(without)
+        n = model.scene.triangles.shape[0]
+        print(f"| {n:,} | {a:.2f} s | {b:.2f} s | {a / b:.2f} | {joints} |")
     return 0
 
 
