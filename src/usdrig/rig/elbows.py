@@ -21,8 +21,9 @@ Where: at ``ELBOW_AT`` of the part's length along its longest axis, from its
 shoulder's end (the end its joint's pivot, where it meets the trunk, lies
 towards). 0.42 is where the elbow falls on the line from
 shoulder to fingertip in Drillis and Contini's segment proportions (upper arm
-0.186 of the height, forearm 0.146, hand 0.108: Winter, *Biomechanics and
-Motor Control of Human Movement*, table 4.1). A separately modelled arm
+0.186 of the height, forearm 0.146, hand 0.108, as Winter's *Biomechanics
+and Motor Control of Human Movement* gives them in its chapter on
+anthropometry). A separately modelled arm
 starts at its shoulder inside the body, and the artists' elbow joints sit at
 0.41 to 0.44 of those parts (the Quaternius character and the KayKit arms);
 an arm cut out of a torso starts where it leaves the trunk, outside the
@@ -38,8 +39,8 @@ hangs; a part rising from the trunk is an antenna or a horn) and is within
 is a gun barrel), and both pieces are at least ``LOW_RES_MIN_LENGTH`` of the
 diagonal long (the smallest cluster the low-resolution graph keeps; its
 area floor, 2 % of the surface, would refuse a toy's upper arm under a big
-helmet: 1.2 % on the KayKit Knight). A symmetric body has two arms: arms are cut only when one is
-found on each side of the plane.
+helmet: 1.2 % on the KayKit Knight). A symmetric body has two arms: arms
+are cut only when one is found on each side of the plane.
 
 The cut needs the rig's tree (which joints are limbs, where they meet their
 parents), so :func:`usdrig.rig.build.rig_model` rigs twice when it finds one.
@@ -69,8 +70,8 @@ from usdrig.rig.symmetry import CENTRE, sides_twins_and_plane
 
 __all__ = ["ELBOW_AT", "ELBOW_MIN_ELONGATION", "ElbowSplit", "find_elbows"]
 
-# Drillis and Contini: shoulder to elbow 0.186 of the height, shoulder to the
-# fingertip 0.186 + 0.146 + 0.108 = 0.440 (Winter, table 4.1): 0.42.
+# Drillis and Contini (as Winter gives them): shoulder to elbow 0.186 of the
+# height, shoulder to fingertip 0.186 + 0.146 + 0.108 = 0.440: 0.42.
 ELBOW_AT: float = 0.42
 # Ours: between the block arms' 2.07 and the bent arms' 2.28 (module docstring).
 ELBOW_MIN_ELONGATION: float = 2.2
