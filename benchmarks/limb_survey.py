@@ -1,7 +1,8 @@
 """Where each character's limbs leave its trunk, and what they are made of.
 
 For every character of the shared data (``quality_rig.CHARACTERS``), rigs it
-(``usdrig.rig.build.rig_model``) and prints one row per *limb's first joint*:
+(``usdrig.rig.build.rig_model``, without the elbows: the parts as the model
+has them) and prints one row per *limb's first joint*:
 a joint off the mirror plane, not the root, whose parent holds a component on
 the plane (the trunk). For that joint it reports the largest of its
 components that touch the parent (contact edges): the component's side of
@@ -10,8 +11,8 @@ its vertices), its longest extent in % of the model height, how much of that
 extent runs along the facing axis and along the up axis (|cos| of the
 angle), whether the joint's subtree reaches the ground, how many joints hang
 below it, and that component's share of the joint's surface. With
-``--clips``, each row also says which clip joint the main job gives the
-joint for each clip.
+``--clips``, each row also says which clip joint the main job (with the
+elbows: the upper arm where an arm is cut) gives the joint for each clip.
 
 It measures the questions the limb rules turn on: is a one-part arm long
 and thin enough to bend at an elbow (a block arm is not), does a limb reach
@@ -35,10 +36,11 @@ from quality_rig import CHARACTERS
 
 from usdrig.api import rig
 from usdrig.io import load_scene
-from usdrig.rig.build import rig_model
+from usdrig.rig.build import RigOptions, rig_model
 from usdrig.rig.components import split
+from usdrig.rig.elbows import limb_first_parts
 from usdrig.rig.rigged import grounded_joints
-from usdrig.rig.symmetry import CENTRE, sides_twins_and_plane
+from usdrig.rig.symmetry import sides_twins_and_plane
 
 COLUMNS = (
     "model",
@@ -56,42 +58,31 @@ COLUMNS = (
 
 def limb_rows(path: Path) -> list[dict]:
     """One row per limb's first joint of the model at *path* (see the module doc)."""
-    res = rig_model(split(load_scene(path)))
+    # the arms as the model has them: before the rig cuts them at the elbow
+    res = rig_model(split(load_scene(path)), RigOptions(elbows=False))
     r, s, g = res.rig, res.samples, res.graph
     m = r.model
     lo, hi = m.scene.bbox
     up = 2 if m.scene.up_axis == "Z" else 1
     height = float(hi[up] - lo[up]) or 1.0
-    side, _twins, axis, _mid = sides_twins_and_plane(s.centroid, s.area, s.diagonal)
+    limbs, axis, _mid = limb_first_parts(r, s, g)
     if axis < 0:
         return []
+    side = sides_twins_and_plane(s.centroid, s.area, s.diagonal)[0]
     facing = ({0, 1, 2} - {axis, up}).pop()
     parents = r.joint_parents
     below_ground = grounded_joints(r).copy()
     for j in range(r.n_joints - 1, 0, -1):
         below_ground[parents[j]] |= below_ground[j]
-    cj = r.component_joint
-    contact = g.edges[g.kind == 0]
     rows = []
-    for j in range(1, r.n_joints):
-        p = int(parents[j])
-        if not (side[cj == p] == CENTRE).any() or (side[cj == j] == CENTRE).any():
-            continue
-        ends = cj[contact]
-        touching = np.r_[
-            contact[(ends[:, 0] == j) & (ends[:, 1] == p), 0],
-            contact[(ends[:, 1] == j) & (ends[:, 0] == p), 1],
-        ]
-        if touching.size == 0:
-            continue
-        a = int(touching[np.argmax(s.area[touching])])
+    for j, a in limbs:
         pts = m.scene.points[np.unique(m.scene.triangles[m.tri_component == a])]
         c = pts - pts.mean(axis=0)
         _w, v = np.linalg.eigh(c.T @ c)
         ext = np.ptp(c @ v, axis=0)
         order = np.argsort(ext)[::-1]
         longest = v[:, order[0]]
-        own = s.area[cj == j].sum()
+        own = s.area[r.component_joint == j].sum()
         rows.append(
             {
                 "model": path.name,

@@ -68,7 +68,7 @@ from usdrig.rig.rigged import Rig, grounded_joints
 from usdrig.rig.sampling import Samples
 from usdrig.rig.symmetry import CENTRE, sides_twins_and_plane
 
-__all__ = ["ELBOW_AT", "ELBOW_MIN_ELONGATION", "ElbowSplit", "find_elbows"]
+__all__ = ["ELBOW_AT", "ELBOW_MIN_ELONGATION", "ElbowSplit", "find_elbows", "limb_first_parts"]
 
 # Drillis and Contini (as Winter gives them): shoulder to elbow 0.186 of the
 # height, shoulder to fingertip 0.186 + 0.146 + 0.108 = 0.440: 0.42.
@@ -94,6 +94,42 @@ class ElbowSplit:
     arms: tuple[tuple[int, int], ...]  # (rigged model's arm component, its forearm component)
 
 
+def limb_first_parts(
+    rig: Rig, samples: Samples, graph: ContactGraph
+) -> tuple[list[tuple[int, int]], int, float]:
+    """Each limb's first joint and the part it leaves the trunk by.
+
+    A limb's first joint is a joint off the mirror plane (none of its parts on
+    it) whose parent holds a part on the plane; its part is the largest of its
+    parts that touch the parent's (contact edges; ties to the lower id).
+    Returns the (joint, component) pairs in joint order and the mirror plane
+    (axis, where on it; axis -1 and no pairs without a plane).
+    """
+    lo, hi = rig.model.scene.bbox
+    diagonal = float(np.linalg.norm(hi - lo)) or 1.0
+    side, _twins, axis, mid = sides_twins_and_plane(samples.centroid, samples.area, diagonal)
+    if axis < 0:
+        return [], -1, 0.0
+    parents = rig.joint_parents
+    cj = rig.component_joint
+    on_plane = np.zeros(rig.n_joints, bool)
+    on_plane[cj[side == CENTRE]] = True
+    contact = graph.edges[graph.kind == CONTACT]
+    ends = cj[contact]
+    out = []
+    for j in range(1, rig.n_joints):
+        p = int(parents[j])
+        if on_plane[j] or not on_plane[p]:
+            continue
+        touching = np.r_[
+            contact[(ends[:, 0] == j) & (ends[:, 1] == p), 0],
+            contact[(ends[:, 1] == j) & (ends[:, 0] == p), 1],
+        ]
+        if touching.size:
+            out.append((j, int(touching[np.argmax(samples.area[touching])])))
+    return out, axis, mid
+
+
 def find_elbows(rig: Rig, samples: Samples, graph: ContactGraph) -> ElbowSplit | None:
     """The rig's model with its one-part arms cut at the elbow, or None (module docstring).
 
@@ -103,35 +139,24 @@ def find_elbows(rig: Rig, samples: Samples, graph: ContactGraph) -> ElbowSplit |
     lo, hi = model.scene.bbox
     diagonal = float(np.linalg.norm(hi - lo)) or 1.0
     up = 2 if model.scene.up_axis == "Z" else 1
-    side, _twins, axis, mid = sides_twins_and_plane(samples.centroid, samples.area, diagonal)
-    if axis < 0 or axis == up or rig.n_joints < 3:
+    if rig.n_joints < 3:
+        return None
+    limbs, axis, mid = limb_first_parts(rig, samples, graph)
+    if axis < 0 or axis == up:
         return None
     facing = ({0, 1, 2} - {axis, up}).pop()
     parents = rig.joint_parents
     reaches_ground = grounded_joints(rig).copy()
     for j in range(rig.n_joints - 1, 0, -1):  # children after parents: fold upwards
         reaches_ground[parents[j]] |= reaches_ground[j]
-    cj = rig.component_joint
-    contact = graph.edges[graph.kind == CONTACT]
-    ends = cj[contact]
     mesh = _Triangles(model.scene.points, model.scene.triangles)
     order = np.argsort(model.tri_component, kind="stable")
     starts = np.searchsorted(model.tri_component[order], np.arange(model.n_components + 1))
     min_length = tolerances.LOW_RES_MIN_LENGTH * diagonal
     found: list[tuple[int, np.ndarray, float]] = []  # (component, forearm triangles, side)
-    for j in range(1, rig.n_joints):
-        p = int(parents[j])
-        if reaches_ground[j] or not (side[cj == p] == CENTRE).any():
+    for j, a in limbs:
+        if reaches_ground[j]:
             continue
-        if (side[cj == j] == CENTRE).any():
-            continue
-        touching = np.r_[
-            contact[(ends[:, 0] == j) & (ends[:, 1] == p), 0],
-            contact[(ends[:, 1] == j) & (ends[:, 0] == p), 1],
-        ]
-        if touching.size == 0:
-            continue
-        a = int(touching[np.argmax(samples.area[touching])])  # ties to the lower id
         tris = order[starts[a] : starts[a + 1]]
         forearm = _forearm(mesh, tris, rig.joint_positions[j], up, facing)
         if forearm is None:
