@@ -198,7 +198,9 @@ def rig(
     Steps, each timed in ``Result.timings``: with a motion ``read_motion``
     (first, so that a bad clip fails before the model's work), ``read``,
     ``components``, the rigging stages (``sampling``, ``limbs``,
-    ``contact_graph``, ``clustering``, ``tree``), with a motion ``mapping`` and ``retarget``, the
+    ``contact_graph``, ``clustering``, ``tree``, ``elbows``; a model cut at
+    the elbow is rigged twice, its stages' seconds summed), with a motion
+    ``mapping`` and ``retarget``, the
     ``usdrig.post_rig`` hooks (``post_rig:<name>``), ``stage``, the
     ``usdrig.pre_write`` hooks (``pre_write:<name>``), ``validate`` and
     ``write``.
