@@ -4,6 +4,8 @@ long enough to bend is cut again at the elbow."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -162,3 +164,26 @@ def test_any_such_arm_bends_at_the_same_share_of_its_length(
     assert ends[1] == pytest.approx((side + first + dx, side + arm + dx), abs=1e-6)
     mirrored = (8 - ends[1][1] + 2 * dx, 8 - ends[1][0] + 2 * dx)
     assert ends[0] == pytest.approx(mirrored, abs=1e-6)
+
+
+@pytest.mark.parametrize("clip", ["cmu_12_01_walk.bvh", "bandai_kick.bvh", "jesse_dance.bvh"])
+def test_an_elbowed_arm_takes_the_clips_upper_arm_and_forearm(shared_data, clip: str) -> None:
+    """By position the KayKit Knight's shoulders, under its big helmet, had taken
+    the clip's clavicles in all three clips (its forearms the clip's forearms). The
+    rig cut its arms at the elbow, so the forearm takes the clip joint its name
+    calls the forearm and the upper arm the joint above it."""
+    from usdrig.io import load_motion
+    from usdrig.motion.animate import animate
+
+    model = shared_data / "meshes" / "kaykit-adventurers" / "Knight.glb"
+    details = rig_model(split(load_scene(model)))
+    an = animate(details, load_motion(shared_data / "motion" / "clips" / clip))
+    rig = an.rig
+    src = dict(zip(rig.joint_names, an.mapping.source_names, strict=True))
+    forearms = [n for _c, kind, n in details.rig.info["limbs"] if kind == "forearm"]
+    assert len(forearms) == 2
+    for n in forearms:
+        name = details.rig.joint_names[details.rig.component_joint[n]]
+        upper = rig.joint_names[rig.joint_parents[rig.joint_names.index(name)]]
+        assert re.search("ForeArm|LowerArm", src[name]), src
+        assert re.search("(Left|Right)Arm$|UpperArm_", src[upper]), src

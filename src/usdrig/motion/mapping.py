@@ -47,6 +47,7 @@ limbs follow their parent (see the rules in :func:`map_skeletons` and
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -708,6 +709,15 @@ def _anchor_limbs(
     # less at (RobotExpressive's legs in the dance: the left one from the
     # clip's knee, the right one from its thigh).
     best = _twin_anchors(rig, motion, r_br, m_br, r_limb, m_limb, best, anchored)
+    # An arm the rig cut at its elbow (usdrig.rig.elbows) bends there, as the
+    # clip's arm bends at the joint its name calls the elbow (a forearm or
+    # lower arm): the forearm takes that joint and the upper arm the one above
+    # it. By position a toy's shoulder, under a big head, had taken the clip's
+    # clavicle (the Knight, the Barbarian, the Soldier walking) and the
+    # Quaternius character's fist a finger.
+    if rig.elbows is not None:
+        for i in anchored:
+            best[i] = _anchor_elbow(best[i], r_br[i], m_br[best[i][1]], rig, motion, anchored[i][0])
     # A piece of a limb turns with the clip limb's first joint, as a whole:
     # the larger limb takes the joints below (RobotExpressive's upper arm,
     # below its shoulder ball, had pointed along the clip's fingers); the
@@ -803,6 +813,52 @@ def _anchor_limb(
     limb = set(on_rig[f:])
     above = [(r, mm) for r, mm in pairs if r not in limb]
     return q, j, above + best[1]
+
+
+# A clip joint whose name calls it the elbow: its bone is the forearm
+# (CMU's LeftForeArm, Bandai's LowerArm_L, Mixamo's LeftForeArm, Elbow_L).
+_ELBOW_NAME = re.compile(r"fore_?arm|lower_?arm|elbow", re.IGNORECASE)
+
+
+def _anchor_elbow(
+    choice: tuple[float, int, list[tuple[int, int]]],
+    rb: np.ndarray,
+    mb: np.ndarray,
+    rig: MapTree,
+    motion: MapTree,
+    trellis: np.ndarray,
+) -> tuple[float, int, list[tuple[int, int]]]:
+    """*choice* with a rig elbow on the clip branch's elbow and its upper arm on
+    the joint above; the rig joints below the elbow matched again by *trellis*
+    among the clip joints below it. Unchanged when the branch has no rig elbow
+    below a joint of the same limb, or the clip branch names no elbow below a
+    limb joint."""
+    q, j, pairs = choice
+    if j < 0 or rig.elbows is None:
+        return choice
+    on_rig, on_branch = rb.tolist(), mb.tolist()
+    e = next((k for k in range(1, len(on_rig)) if rig.elbows[on_rig[k]]), None)
+    if e is None:
+        return choice
+    names = [motion.names[m] for m in on_branch]
+    t = next((k for k in range(1, len(on_branch)) if _ELBOW_NAME.search(names[k])), None)
+    if t is None:
+        return choice
+    mapped = dict(pairs)
+    if on_rig[e - 1] not in mapped or on_rig[e] not in mapped:
+        return choice  # the upper arm or the forearm follows its parent: leave it so
+    limb = set(on_rig[e - 1 :])
+    out = [(r, m) for r, m in pairs if r not in limb]
+    out += [(on_rig[e - 1], on_branch[t - 1]), (on_rig[e], on_branch[t])]
+    below = trellis[e + 1 :, t + 1 :]
+    if below.shape[0] and below.shape[1]:
+        if below.shape[0] <= below.shape[1]:
+            _more, sub = match_branch(below)
+            out += [(on_rig[e + 1 + a], on_branch[t + 1 + b]) for a, b in sub]
+        else:
+            _more, sub = match_branch(below.T)
+            out += [(on_rig[e + 1 + b], on_branch[t + 1 + a]) for a, b in sub]
+    return q, j, out
 
 
 def _twin_anchors(

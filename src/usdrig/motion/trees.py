@@ -64,6 +64,9 @@ class MapTree:
     # (N,) rig: the longest principal extent of the geometry of each node's
     # subtree over its shortest (1: a ball or a cube). None: unknown (a clip).
     elongation: np.ndarray | None = None
+    # (N,) bool rig: the node is a forearm the rig cut at the elbow
+    # (usdrig.rig.elbows). None: no such cut (a clip).
+    elbows: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.names)
@@ -75,6 +78,8 @@ class MapTree:
             raise ValueError("MapTree grounded must be (N,)")
         if self.elongation is not None and self.elongation.shape != (n,):
             raise ValueError("MapTree elongation must be (N,)")
+        if self.elbows is not None and self.elbows.shape != (n,):
+            raise ValueError("MapTree elbows must be (N,)")
         if n and (int((self.parents < 0).sum()) != 1 or self.parents[0] >= 0):
             raise ValueError("a MapTree has one root, first")
         if n and np.any(self.parents >= np.arange(n)):
@@ -233,7 +238,18 @@ def rig_map_tree(rig: Rig, frame: RigFrame, root_on_plane: bool = True) -> MapTr
         grounded=rig_grounded(frame),
         sides=sides,
         elongation=subtree_elongation(rig.joint_parents, frame.support),
+        elbows=_elbow_joints(rig),
     )
+
+
+def _elbow_joints(rig: Rig) -> np.ndarray | None:
+    """(K,) bool: the joints of the forearms the rig cut at the elbow, None if none."""
+    forearms = [int(k) for _c, kind, k in rig.info.get("limbs", ()) if kind == "forearm"]
+    if not forearms:
+        return None
+    out = np.zeros(rig.n_joints, bool)
+    out[rig.component_joint[np.asarray(forearms, np.int64)]] = True
+    return out
 
 
 def subtree_elongation(parents: np.ndarray, support: tuple[np.ndarray, ...]) -> np.ndarray:
