@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
 from conftest import load_benchmark
 from usdrig.demo import write_demo_inputs
 
@@ -16,11 +18,13 @@ def test_the_demo_robot_has_two_legs_and_two_arms_on_either_side(tmp_path: Path)
     # one limb of each pair on each side of the mirror plane (SIDE_A 2, SIDE_B 4)
     assert sorted(r["side"] for r in legs) == [2, 4]
     assert sorted(r["side"] for r in arms) == [2, 4]
-    for r in rows:
-        assert r["model"] == robot.name
-        assert r["elongation"] >= 1.0
-        assert 0.0 < r["length_pct"] < 100.0
-        assert 0.0 <= r["facing_cos"] <= 1.0 and 0.0 <= r["up_cos"] <= 1.0
+    assert all(r["model"] == robot.name for r in rows)
+    # mirror twins measure alike (the demo robot is modelled symmetric)
+    for pair in (legs, arms):
+        a, b = pair
+        for key in ("elongation", "length_pct", "facing_cos", "up_cos"):
+            assert a[key] == pytest.approx(b[key], abs=0.011), (key, a, b)
+        assert 0.0 < a["length_pct"] < 50.0
     # the thighs hang down from the hips; the shoulders are blocks across the
     # body's side, neither up nor forward
     assert all(r["up_cos"] > 0.9 and r["elongation"] > 2.0 for r in legs)

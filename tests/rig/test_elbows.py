@@ -119,25 +119,33 @@ def test_the_shared_characters_whose_artists_bend_their_one_part_arms(
         assert (rig.component_joint[same_prim] == parent).any()
 
 
-def test_the_quaternius_characters_arms_bend_with_the_kicks_elbows(shared_data) -> None:
-    """In the Bandai kick's guard the fists come up: the upper arms take the clip's
-    upper arms and the forearms (with the fists) its lower arms."""
+def _elbowed_arms(shared_data, model: str, clip: str) -> list[tuple[str, str]]:
+    """The clip joints driving each upper arm and forearm the rig cut at the
+    elbow, in the main job's mapping of *model* (under meshes/) onto *clip*."""
     from usdrig.io import load_motion
     from usdrig.motion.animate import animate
 
-    model = shared_data / "meshes" / "quaternius-platformer" / "Character.glb"
-    details = rig_model(split(load_scene(model)))
-    an = animate(details, load_motion(shared_data / "motion" / "clips" / "bandai_kick.bvh"))
+    details = rig_model(split(load_scene(shared_data / "meshes" / model)))
+    an = animate(details, load_motion(shared_data / "motion" / "clips" / clip))
     rig = an.rig
     src = dict(zip(rig.joint_names, an.mapping.source_names, strict=True))
-    forearms = [n for _c, kind, n in details.rig.info["limbs"] if kind == "forearm"]
-    assert len(forearms) == 2
-    for n in forearms:
-        name = details.rig.joint_names[details.rig.component_joint[n]]
-        j = rig.joint_names.index(name)
-        parent = rig.joint_names[rig.joint_parents[j]]
-        assert src[name].startswith("LowerArm_"), src
-        assert src[parent] == src[name].replace("LowerArm_", "UpperArm_"), src
+    out = []
+    for _c, kind, n in details.rig.info["limbs"]:
+        if kind == "forearm":
+            name = details.rig.joint_names[details.rig.component_joint[n]]
+            upper = rig.joint_names[rig.joint_parents[rig.joint_names.index(name)]]
+            out.append((src[upper], src[name]))
+    return out
+
+
+def test_the_quaternius_characters_arms_bend_with_the_kicks_elbows(shared_data) -> None:
+    """In the Bandai kick's guard the fists come up: the upper arms take the clip's
+    upper arms and the forearms (with the fists) its lower arms."""
+    arms = _elbowed_arms(shared_data, "quaternius-platformer/Character.glb", "bandai_kick.bvh")
+    assert len(arms) == 2
+    for upper, fore in arms:
+        assert fore.startswith("LowerArm_"), arms
+        assert upper == fore.replace("LowerArm_", "UpperArm_"), arms
 
 
 @settings(max_examples=6, deadline=None, derandomize=True)
@@ -172,18 +180,8 @@ def test_an_elbowed_arm_takes_the_clips_upper_arm_and_forearm(shared_data, clip:
     the clip's clavicles in all three clips (its forearms the clip's forearms). The
     rig cut its arms at the elbow, so the forearm takes the clip joint its name
     calls the forearm and the upper arm the joint above it."""
-    from usdrig.io import load_motion
-    from usdrig.motion.animate import animate
-
-    model = shared_data / "meshes" / "kaykit-adventurers" / "Knight.glb"
-    details = rig_model(split(load_scene(model)))
-    an = animate(details, load_motion(shared_data / "motion" / "clips" / clip))
-    rig = an.rig
-    src = dict(zip(rig.joint_names, an.mapping.source_names, strict=True))
-    forearms = [n for _c, kind, n in details.rig.info["limbs"] if kind == "forearm"]
-    assert len(forearms) == 2
-    for n in forearms:
-        name = details.rig.joint_names[details.rig.component_joint[n]]
-        upper = rig.joint_names[rig.joint_parents[rig.joint_names.index(name)]]
-        assert re.search("ForeArm|LowerArm", src[name]), src
-        assert re.search("(Left|Right)Arm$|UpperArm_", src[upper]), src
+    arms = _elbowed_arms(shared_data, "kaykit-adventurers/Knight.glb", clip)
+    assert len(arms) == 2
+    for upper, fore in arms:
+        assert re.search("ForeArm|LowerArm", fore), arms
+        assert re.search("(Left|Right)Arm$|UpperArm_", upper), arms

@@ -210,6 +210,15 @@ def match_branch(cost: np.ndarray) -> tuple[float, list[tuple[int, int]]]:
 # --- the mapping --------------------------------------------------------------
 
 
+def match_either(cost: np.ndarray) -> tuple[float, list[tuple[int, int]]]:
+    """:func:`match_branch` of the shorter side of *cost* onto the longer: the
+    summed cost and the (row, column) pairs, whichever of the two has more."""
+    if cost.shape[0] <= cost.shape[1]:
+        return match_branch(cost)
+    q, pairs = match_branch(cost.T)
+    return q, [(t, s) for s, t in pairs]
+
+
 def map_skeletons(
     rig: MapTree,
     low_of_rig: np.ndarray,
@@ -537,12 +546,8 @@ def _branch_choices(
         strict = rig.tips is not None and motion.tips is not None and side in clip_sides
         for j, mb in enumerate(m_br):
             c = base[np.ix_(rb, mb)] + a2 * np.abs(r_along[i][:, None] - m_along[j][None, :])
-            if len(rb) <= len(mb):
-                q, pairs = match_branch(c)
-                pairs = [(int(rb[s]), int(mb[t])) for s, t in pairs]
-            else:
-                q, pairs = match_branch(c.T)
-                pairs = [(int(rb[t]), int(mb[s])) for s, t in pairs]
+            q, pairs = match_either(c)
+            pairs = [(int(rb[s]), int(mb[t])) for s, t in pairs]
             if rig.tips is not None and motion.tips is not None:
                 # Ours: where the limbs end (a foot on the ground, a hand at the side).
                 q += a1 * float(np.linalg.norm(rig.tips[rb[-1]] - motion.tips[mb[-1]]))
@@ -801,12 +806,8 @@ def _anchor_limb(
         cost = float(trellis[f, t])
         limb_pairs = [(first, h)]
         if below.shape[0] and below.shape[1]:
-            if below.shape[0] <= below.shape[1]:
-                more, sub = match_branch(below)
-                limb_pairs += [(on_rig[f + 1 + a], on_branch[t + 1 + b]) for a, b in sub]
-            else:
-                more, sub = match_branch(below.T)
-                limb_pairs += [(on_rig[f + 1 + b], on_branch[t + 1 + a]) for a, b in sub]
+            more, sub = match_either(below)
+            limb_pairs += [(on_rig[f + 1 + a], on_branch[t + 1 + b]) for a, b in sub]
             cost += more
         if best is None or cost < best[0] - 1e-12:
             best = (cost, limb_pairs)
@@ -852,12 +853,8 @@ def _anchor_elbow(
     out += [(on_rig[e - 1], on_branch[t - 1]), (on_rig[e], on_branch[t])]
     below = trellis[e + 1 :, t + 1 :]
     if below.shape[0] and below.shape[1]:
-        if below.shape[0] <= below.shape[1]:
-            _more, sub = match_branch(below)
-            out += [(on_rig[e + 1 + a], on_branch[t + 1 + b]) for a, b in sub]
-        else:
-            _more, sub = match_branch(below.T)
-            out += [(on_rig[e + 1 + b], on_branch[t + 1 + a]) for a, b in sub]
+        _more, sub = match_either(below)
+        out += [(on_rig[e + 1 + a], on_branch[t + 1 + b]) for a, b in sub]
     return q, j, out
 
 

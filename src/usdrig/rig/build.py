@@ -165,13 +165,12 @@ def rig_model(model: Model, options: RigOptions | None = None) -> RigResult:
             input_of = np.arange(elbows.source.shape[0]) if limbs is None else limbs.source
             limb_info = [(c, k, int(elbows.rest[n])) for c, k, n in limb_info]
             limb_info += [(int(input_of[a]), "forearm", f) for a, f in elbows.arms]
-            both = _apart_columns(
+            cut_apart = _apart_columns(
                 None if cut_apart is None else cut_apart[elbows.source], elbows.apart
             )
-            t["elbows"] = time.perf_counter() - t0
-            res = _rig_parts(model, samples, opts, both, limb_info, t)
-        else:
-            t["elbows"] = time.perf_counter() - t0
+        t["elbows"] = time.perf_counter() - t0
+        if elbows is not None:
+            res = _rig_parts(model, samples, opts, cut_apart, limb_info, t)
     return res
 
 
