@@ -725,3 +725,111 @@ def test_an_arm_that_does_not_reach_the_ground_is_no_leg(shared_data) -> None:
     assert driven, src
     for name in driven:
         assert joint_side(name) == "R" and "Leg" not in name and "Toe" not in name, src
+
+
+def person() -> MapTree:
+    """A clip's stick person, unit height: hips, waist, chest (the arms hang from
+    it), neck, head; two-joint arms and legs; its feet and hands end at end sites."""
+    names = ["hips", "waist", "chest", "neck", "head"]
+    parents = [-1, 0, 1, 2, 3]
+    pos = [[0, 0.5, 0], [0, 0.6, 0], [0, 0.72, 0], [0, 0.82, 0], [0, 0.9, 0]]
+    tips = [[0, 0.6, 0], [0, 0.72, 0], [0, 0.82, 0], [0, 0.9, 0], [0, 1.0, 0]]
+    for side, x in (("L", 1.0), ("R", -1.0)):
+        names += [f"arm{side}", f"hand{side}"]
+        parents += [2, len(names) - 2]
+        pos += [[0.15 * x, 0.75, 0], [0.45 * x, 0.75, 0]]
+        tips += [[0.45 * x, 0.75, 0], [0.55 * x, 0.75, 0]]
+        names += [f"thigh{side}", f"foot{side}"]
+        parents += [0, len(names) - 2]
+        pos += [[0.1 * x, 0.48, 0], [0.1 * x, 0.05, 0]]
+        tips += [[0.1 * x, 0.05, 0], [0.1 * x, 0.0, 0.1]]
+    n = len(names)
+    tips_a = np.array(tips, float)
+    return MapTree(
+        tuple(names),
+        np.array(parents, np.int64),
+        np.array(pos, float),
+        np.full(n, 1.0 / n),
+        tips_a,
+        grounded=tips_a[:, 1] < 0.06,
+    )
+
+
+def big_headed_toy(hat: bool = False) -> MapTree:
+    """A toy whose head is half its height: hips with two short legs on the ground,
+    a torso the arms hang from, and a head whose pivot is where a person's waist is;
+    optionally a hat on the head."""
+    names = ["hips", "torso", "head"]
+    parents = [-1, 0, 1]
+    pos = [[0, 0.2, 0], [0, 0.25, 0], [0, 0.45, 0]]
+    tips = [[0, 0.25, 0], [0, 0.45, 0], [0, 0.9 if hat else 1.0, 0]]
+    if hat:
+        names.append("hat")
+        parents.append(2)
+        pos.append([0, 0.9, 0])
+        tips.append([0, 1.0, 0])
+    for side, x in (("L", 1.0), ("R", -1.0)):
+        names.append(f"arm{side}")
+        parents.append(1)
+        pos.append([0.15 * x, 0.4, 0])
+        tips.append([0.3 * x, 0.25, 0])
+        names.append(f"leg{side}")
+        parents.append(0)
+        pos.append([0.08 * x, 0.18, 0])
+        tips.append([0.08 * x, 0.0, 0.05])
+    n = len(names)
+    tips_a = np.array(tips, float)
+    return MapTree(
+        tuple(names),
+        np.array(parents, np.int64),
+        np.array(pos, float),
+        np.full(n, 1.0 / n),
+        tips_a,
+        grounded=tips_a[:, 1] < 0.06,
+    )
+
+
+@pytest.mark.parametrize("hat", [False, True])
+def test_a_big_head_takes_the_clips_head(hat: bool) -> None:
+    """By height a big head's pivot is at a person's waist: the head had taken
+    the clip's chest, and a hat on it the clip's head, turning on the head. The
+    head is the trunk above the joint the arms hang from, in the rig as in the
+    clip: it takes the clip's neck or head, and the hat follows it."""
+    rig, clip = big_headed_toy(hat), person()
+    low, low_parents, comps = one_limb_per_joint(rig)
+    got = dict(
+        zip(rig.names, map_skeletons(rig, low, low_parents, comps, clip).source_names, strict=True)
+    )
+    assert got["hips"] == "hips", got
+    assert got["armL"] == "armL" and got["armR"] == "armR", got
+    assert got["torso"] in ("waist", "chest"), got
+    assert got["head"] in ("neck", "head"), got
+    if hat:
+        assert got["hat"] == "", got
+
+
+@pytest.mark.parametrize("clip", ["cmu_12_01_walk.bvh", "bandai_kick.bvh", "jesse_dance.bvh"])
+@pytest.mark.parametrize(
+    ("model", "head", "riders"),
+    [
+        ("kenney-mini/character-male-a.glb", "head_mesh", ()),
+        (
+            "kaykit-adventurers/Barbarian.glb",
+            "Barbarian_Head",
+            ("Barbarian_Hat", "Barbarian_Head_1"),
+        ),
+    ],
+)
+def test_a_toys_head_turns_as_the_clips_head(
+    shared_data, model: str, head: str, riders: tuple[str, ...], clip: str
+) -> None:
+    """The Kenney mini's head had taken the clip's spine, the Barbarian's its
+    lower back, and the Barbarian's hat the clip's neck (it slid on the head,
+    rigeval's dislocation 4 % of the height walking). The head takes a clip
+    joint of the neck or head, and what sits on it follows it."""
+    details = rig_model(split(load_scene(shared_data / "meshes" / model), "islands"))
+    an = animate(details, load_motion(shared_data / "motion" / "clips" / clip))
+    src = dict(zip(an.rig.joint_names, an.mapping.source_names, strict=True))
+    assert "neck" in src[head].lower() or "head" in src[head].lower(), src
+    for name in riders:
+        assert src[name] == "", src

@@ -469,6 +469,19 @@ def map_skeletons(
         for r, m in best[i][2]:
             if r in above and source[r] < 0 and m_limb[m] < 0 and m not in source:
                 source[r] = m
+    # Ours: the head is the trunk above the chest, the joint the arms hang
+    # from, in the rig as in the clip; it takes the clip's neck or head and
+    # turns as one (its hat, its face, its hair follow it). By height a
+    # big-headed toy's head, whose pivot sits where a person's waist is, had
+    # taken the clip's spine or lower back (the Kenney minis, the Barbarian),
+    # and a hat or a face plate above it the clip's neck, sliding on the head
+    # (the Barbarian's hat, 4 % of its height walking). The chest itself
+    # keeps the branches' choice: taking the clip's chest, a one-part torso
+    # turns at its waist by the whole spine's bend (measured: the Quaternius
+    # character's kick, dislocation median 0.42 -> 1.21 %). A mapping file's
+    # joint lines are applied after, and stand.
+    if grounds_known:
+        source = _head_by_attachment(rig, motion, base, source, r_limb, m_limb)
     source = _shared_joints(source, [r_br[i] for i in order], [best[i] for i in order], m_br)
     records = tuple(
         BranchMatch(
@@ -675,6 +688,116 @@ def _one_rig_limb_per_clip_limb(
         else:
             minor_pieces.append(i)
     return minor_pieces
+
+
+def _subtree(parents: np.ndarray, j: int) -> np.ndarray:
+    """(N,) bool: the nodes of *j*'s subtree (*j* included); parents come first."""
+    inside = np.zeros(parents.shape[0], bool)
+    inside[j] = True
+    for k in range(j + 1, parents.shape[0]):
+        inside[k] = parents[k] >= 0 and inside[parents[k]]
+    return inside
+
+
+def _path_from_root(parents: np.ndarray, j: int) -> list[int]:
+    """The nodes from the root to *j*, both included."""
+    path = [j]
+    while parents[path[-1]] >= 0:
+        path.append(int(parents[path[-1]]))
+    return path[::-1]
+
+
+def _clip_chest(motion: MapTree, m_limb: np.ndarray) -> int:
+    """The clip's chest: the trunk joint its arms hang from (the deepest joint
+    above every limb that reaches no ground), or -1 when the clip has no arms."""
+    if motion.grounded is None:
+        return -1
+    roots = [j for j in range(motion.n) if m_limb[j] == j]
+    arms = [j for j in roots if not bool(motion.grounded[_subtree(motion.parents, j)].any())]
+    if not arms:
+        return -1
+    common = _path_from_root(motion.parents, int(motion.parents[arms[0]]))
+    for j in arms[1:]:
+        path = _path_from_root(motion.parents, int(motion.parents[j]))
+        n = 0
+        while n < min(len(common), len(path)) and common[n] == path[n]:
+            n += 1
+        common = common[:n]  # the paths from the root, as far as they agree
+    return common[-1] if common else -1
+
+
+def _head_by_attachment(
+    rig: MapTree,
+    motion: MapTree,
+    base: np.ndarray,
+    source: np.ndarray,
+    r_limb: np.ndarray,
+    m_limb: np.ndarray,
+) -> np.ndarray:
+    """*source* with the rig's head found by what hangs below it (see map_skeletons).
+
+    The clip's chest is the joint above both its arms (:func:`_clip_chest`) and
+    its head the trunk joints below the chest (neck, head). The rig's chest is
+    the trunk joint the rig limbs mapped onto the clip's arms hang from (the
+    highest, by its parts' middle, when they hang from two), and its head the
+    trunk joints in the chest's subtree, above the chest's middle, holding no
+    leg and no arm. The head turns as one: each of its first joints (a child
+    of the chest, or of the trunk below the head) keeps its clip joint if that
+    is of the clip's head, or else takes the one of them it costs least on
+    (*base*, the branches' node costs; the clip joints on the longest path of
+    the clip's head); the joints above them follow them.
+    """
+    if rig.grounded is None:
+        return source
+    chest_m = _clip_chest(motion, m_limb)
+    if chest_m < 0:
+        return source
+    r_side = _sides(rig)
+    chest_sub_m = _subtree(motion.parents, chest_m)
+    m_arm_limb = {
+        int(f)
+        for f in range(motion.n)
+        if m_limb[f] == f
+        and chest_sub_m[f]
+        and not bool(motion.grounded[_subtree(motion.parents, f)].any())
+    }
+    arm_roots = sorted(
+        {
+            int(r_limb[k])
+            for k in range(rig.n)
+            if r_limb[k] >= 0 and source[k] >= 0 and int(m_limb[source[k]]) in m_arm_limb
+        }
+    )
+    trunk_r = (r_side == 0) & (r_limb < 0)
+    holders = sorted({int(rig.parents[f]) for f in arm_roots if rig.parents[f] >= 0})
+    holders = [h for h in holders if trunk_r[h]]
+    if not holders:
+        return source
+    mid = _centroids(rig)[:, 1]
+    chest_r = max(holders, key=lambda h: (mid[h], -h))
+    arm_mask = np.zeros(rig.n, bool)
+    arm_mask[arm_roots] = True
+    head_r = trunk_r & _subtree(rig.parents, chest_r) & (mid > mid[chest_r])
+    head_r[chest_r] = False
+    for k in np.flatnonzero(head_r).tolist():
+        below = _subtree(rig.parents, k)
+        if rig.grounded[below].any() or arm_mask[below].any():
+            head_r[k] = False
+    m_side = _sides(motion)
+    head_m = (m_side == 0) & (m_limb < 0) & chest_sub_m
+    head_m[chest_m] = False
+    clip_head = np.zeros(0, np.int64)
+    if head_m.any():
+        tips = [k for k in np.flatnonzero(head_m).tolist() if not head_m[motion.parents == k].any()]
+        paths = [[k for k in _path_from_root(motion.parents, t) if head_m[k]] for t in tips]
+        clip_head = np.array(max(paths, key=len), np.int64)
+    out = source.copy()
+    for k in np.flatnonzero(head_r).tolist():
+        if head_r[rig.parents[k]]:
+            out[k] = -1  # above the head's first joint: the head turns as one
+        elif out[k] >= 0 and not head_m[out[k]]:
+            out[k] = int(clip_head[np.argmin(base[k, clip_head])]) if clip_head.size else -1
+    return out
 
 
 def _anchor_limbs(
