@@ -162,6 +162,13 @@ MAPPING_POSES: int = 5
 # joint (CMU's hip joint leaves the hips 42 degrees off its thigh; the Bandai
 # skeleton's thigh and shin at rest differ by under 10).
 MAPPING_HEAD_ANGLE: float = 20.0
+# Ours: above the head's first joint, a joint turns on its own (takes a deeper
+# clip joint of the neck and head) only when it stands on a neck: a joint of at
+# most this share of the surface it carries. The demo robot's neck is an eighth
+# of its head; the pieces of the flying cyberpunk robot's stack are within 1.25
+# times each other, the KayKit Barbarian's hat 1.4 times its head: those ride on
+# what they stand on (usdrig.motion.mapping).
+MAPPING_NECK_SHARE: float = 0.5
 # A part whose neighbours (two or more) all touch one host part too, with at
 # most this fraction of the host's area, collapses into the host (tufts of hair
 # on a head; usdrig.rig.clustering.Criteria.satellite).

@@ -833,3 +833,35 @@ def test_a_toys_head_turns_as_the_clips_head(
     assert "neck" in src[head].lower() or "head" in src[head].lower(), src
     for name in riders:
         assert src[name] == "", src
+
+
+def test_a_head_on_a_neck_keeps_both() -> None:
+    """A robot whose head (a third of its surface) stands on a small neck piece:
+    the neck takes the clip's neck and the head the clip's head, where a hat
+    on a head follows the head."""
+    clip = person()
+    names = ["hips", "chest", "neck", "head"]
+    parents = [-1, 0, 1, 2]
+    pos = [[0, 0.5, 0], [0, 0.6, 0], [0, 0.8, 0], [0, 0.86, 0]]
+    tips = [[0, 0.6, 0], [0, 0.8, 0], [0, 0.86, 0], [0, 1.0, 0]]
+    share = [0.15, 0.2, 0.02, 0.3]
+    for side, x in (("L", 1.0), ("R", -1.0)):
+        names += [f"arm{side}", f"leg{side}"]
+        parents += [1, 0]
+        pos += [[0.15 * x, 0.75, 0], [0.1 * x, 0.48, 0]]
+        tips += [[0.5 * x, 0.75, 0], [0.1 * x, 0.0, 0.05]]
+        share += [0.0825, 0.0825]
+    tips_a = np.array(tips, float)
+    rig = MapTree(
+        tuple(names),
+        np.array(parents, np.int64),
+        np.array(pos, float),
+        np.array(share) / sum(share),
+        tips_a,
+        grounded=tips_a[:, 1] < 0.06,
+    )
+    low, low_parents, comps = one_limb_per_joint(rig)
+    got = dict(
+        zip(rig.names, map_skeletons(rig, low, low_parents, comps, clip).source_names, strict=True)
+    )
+    assert got["neck"] == "neck" and got["head"] == "head", got

@@ -470,8 +470,9 @@ def map_skeletons(
             if r in above and source[r] < 0 and m_limb[m] < 0 and m not in source:
                 source[r] = m
     # Ours: the head is the trunk above the chest, the joint the arms hang
-    # from, in the rig as in the clip; it takes the clip's neck or head and
-    # turns as one (its hat, its face, its hair follow it). By height a
+    # from, in the rig as in the clip; it takes the clip's neck or head, and
+    # its hat, face plate or hair follow it (a head on a narrow neck keeps the
+    # clip's head, the neck its neck). By height a
     # big-headed toy's head, whose pivot sits where a person's waist is, had
     # taken the clip's spine or lower back (the Kenney minis, the Barbarian),
     # and a hat or a face plate above it the clip's neck, sliding on the head
@@ -741,11 +742,15 @@ def _head_by_attachment(
     the trunk joint the rig limbs mapped onto the clip's arms hang from (the
     highest, by its parts' middle, when they hang from two), and its head the
     trunk joints in the chest's subtree, above the chest's middle, holding no
-    leg and no arm. The head turns as one: each of its first joints (a child
-    of the chest, or of the trunk below the head) keeps its clip joint if that
-    is of the clip's head, or else takes the one of them it costs least on
-    (*base*, the branches' node costs; the clip joints on the longest path of
-    the clip's head); the joints above them follow them.
+    leg and no arm. Each first joint of the head (a child of the chest, or of
+    the trunk below the head) keeps its clip joint if that is of the clip's
+    head, or else takes the one of them it costs least on (*base*, the
+    branches' node costs; the clip joints on the longest path of the clip's
+    head). A joint above it that stands on a neck (a joint of at most
+    ``MAPPING_NECK_SHARE`` of its subtree's surface) keeps its clip joint if
+    that is of the clip's head and deeper in it than the clip joint turning
+    the neck; else it follows (a hat, a face plate: they had slid on the
+    head).
     """
     if rig.grounded is None:
         return source
@@ -792,11 +797,22 @@ def _head_by_attachment(
         paths = [[k for k in _path_from_root(motion.parents, t) if head_m[k]] for t in tips]
         clip_head = np.array(max(paths, key=len), np.int64)
     out = source.copy()
-    for k in np.flatnonzero(head_r).tolist():
-        if head_r[rig.parents[k]]:
-            out[k] = -1  # above the head's first joint: the head turns as one
-        elif out[k] >= 0 and not head_m[out[k]]:
-            out[k] = int(clip_head[np.argmin(base[k, clip_head])]) if clip_head.size else -1
+    for k in np.flatnonzero(head_r).tolist():  # parents first
+        p = int(rig.parents[k])
+        if not head_r[p]:  # a first joint of the head
+            if out[k] >= 0 and not head_m[out[k]]:
+                out[k] = int(clip_head[np.argmin(base[k, clip_head])]) if clip_head.size else -1
+            continue
+        # above it, a joint that stands on a neck (a piece at most
+        # MAPPING_NECK_SHARE of it) keeps a clip joint of the head deeper than
+        # the one turning the neck; else it follows (a hat, a face plate)
+        carried = float(rig.share[_subtree(rig.parents, k)].sum())
+        neck = float(rig.share[p]) <= tolerances.MAPPING_NECK_SHARE * carried
+        while p >= 0 and out[p] < 0:
+            p = int(rig.parents[p])
+        deeper = p < 0 or (out[k] != out[p] and bool(_subtree(motion.parents, int(out[p]))[out[k]]))
+        if out[k] >= 0 and not (head_m[out[k]] and deeper and neck):
+            out[k] = -1
     return out
 
 
