@@ -865,3 +865,22 @@ def test_a_head_on_a_neck_keeps_both() -> None:
         zip(rig.names, map_skeletons(rig, low, low_parents, comps, clip).source_names, strict=True)
     )
     assert got["neck"] == "neck" and got["head"] == "head", got
+
+
+def test_mirror_twins_win_or_give_way_together(shared_data) -> None:
+    """In walk01's chosen pose (mid-stride, off its mirror) the Enemy_Large_Gun's
+    left back plate fitted the clip's left arm better per node than its left gun
+    pod, and its right gun pod the right arm better than its right back plate:
+    one side's arm was a plate, the other's a pod (semantic agreement 0.824).
+    Twins are ranked by their mean cost: the clip's arms drive two rig limbs
+    that mirror each other."""
+    model = shared_data / "meshes" / "quaternius-cyberpunk" / "Enemy_Large_Gun.glb"
+    details = rig_model(split(load_scene(model), "islands"))
+    an = animate(details, load_motion(shared_data / "motion" / "clips" / "walk01.bvh"))
+    src = an.mapping.source_names
+    pos = an.rig.joint_positions
+    lo, hi = details.rig.model.scene.bbox
+    height = float(hi[1] - lo[1])
+    left, right = src.index("LeftArm"), src.index("RightArm")
+    mirrored = pos[right] * np.array([-1.0, 1.0, 1.0])
+    assert np.abs(pos[left] - mirrored).max() < 0.02 * height, (pos[left], pos[right])

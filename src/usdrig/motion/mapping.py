@@ -306,8 +306,20 @@ def map_skeletons(
     # Branches of one limb differ in length (a knee cap's branch stops where the
     # leg's goes on to the foot), and Q sums over nodes: they are compared by
     # Q per rig node, or the shortest branch would always win its limb.
+    # Ours: mirror twins (branches whose leaves mirror across the plane) are
+    # one choice made twice, so a branch is ranked by the mean of its own and
+    # its twin's cost per node: twins win or give way together. Ranked alone,
+    # a clip pose off its mirror (a walk mid-stride) had given the
+    # Enemy_Large_Gun's left back plate the clip's left arm and its right gun
+    # pod the right arm (walk01, semantic 0.824).
+    twin_of = _twin_branches(rig, r_br, r_side)
+    per_node = [best[i][0] / len(r_br[i]) for i in range(len(r_br))]
+
     def rank(i: int) -> tuple[float, int]:
-        return (best[i][0] / len(r_br[i]), i)
+        k = twin_of[i]
+        if k < 0 or best[k][1] < 0 or best[i][1] < 0:
+            return (per_node[i], i)
+        return ((per_node[i] + per_node[k]) / 2.0, min(i, k))
 
     grounds_known = rig.grounded is not None and motion.grounded is not None
 
@@ -689,6 +701,25 @@ def _one_rig_limb_per_clip_limb(
         else:
             minor_pieces.append(i)
     return minor_pieces
+
+
+def _twin_branches(rig: MapTree, r_br: list[np.ndarray], r_side: np.ndarray) -> list[int]:
+    """For each rig branch, its mirror twin (-1: none): the branch on the other
+    side whose leaf mirrors its leaf across the plane within
+    ``MAPPING_SIDE_MARGIN`` of the height, the nearest if several."""
+    leaves = np.array([int(b[-1]) for b in r_br], np.int64)
+    pos = rig.positions[leaves]
+    mirrored = pos * np.array([-1.0, 1.0, 1.0])
+    out = [-1] * len(r_br)
+    for i, leaf in enumerate(leaves.tolist()):
+        if r_side[leaf] == 0:
+            continue
+        far = np.abs(mirrored - pos[i]).max(axis=1)
+        far[r_side[leaves] != -r_side[leaf]] = np.inf
+        k = int(np.argmin(far))
+        if far[k] <= tolerances.MAPPING_SIDE_MARGIN:
+            out[i] = k
+    return out
 
 
 def _subtree(parents: np.ndarray, j: int) -> np.ndarray:
