@@ -727,6 +727,28 @@ def test_an_arm_that_does_not_reach_the_ground_is_no_leg(shared_data) -> None:
         assert joint_side(name) == "R" and "Leg" not in name and "Toe" not in name, src
 
 
+def stick_tree(
+    names: list[str],
+    parents: list[int],
+    pos: list[list[float]],
+    tips: list[list[float]],
+    share: list[float] | None = None,
+) -> MapTree:
+    """A MapTree of unit height from lists: each node's pivot and tip, its share
+    of the surface (equal by default); the nodes whose tips come within 6 % of
+    the ground reach it."""
+    tips_a = np.array(tips, float)
+    shares = np.full(len(names), 1.0 / len(names)) if share is None else np.array(share)
+    return MapTree(
+        tuple(names),
+        np.array(parents, np.int64),
+        np.array(pos, float),
+        shares / shares.sum(),
+        tips_a,
+        grounded=tips_a[:, 1] < 0.06,
+    )
+
+
 def person() -> MapTree:
     """A clip's stick person, unit height: hips, waist, chest (the arms hang from
     it), neck, head; two-joint arms and legs; its feet and hands end at end sites."""
@@ -743,16 +765,7 @@ def person() -> MapTree:
         parents += [0, len(names) - 2]
         pos += [[0.1 * x, 0.48, 0], [0.1 * x, 0.05, 0]]
         tips += [[0.1 * x, 0.05, 0], [0.1 * x, 0.0, 0.1]]
-    n = len(names)
-    tips_a = np.array(tips, float)
-    return MapTree(
-        tuple(names),
-        np.array(parents, np.int64),
-        np.array(pos, float),
-        np.full(n, 1.0 / n),
-        tips_a,
-        grounded=tips_a[:, 1] < 0.06,
-    )
+    return stick_tree(names, parents, pos, tips)
 
 
 def big_headed_toy(hat: bool = False) -> MapTree:
@@ -777,16 +790,7 @@ def big_headed_toy(hat: bool = False) -> MapTree:
         parents.append(0)
         pos.append([0.08 * x, 0.18, 0])
         tips.append([0.08 * x, 0.0, 0.05])
-    n = len(names)
-    tips_a = np.array(tips, float)
-    return MapTree(
-        tuple(names),
-        np.array(parents, np.int64),
-        np.array(pos, float),
-        np.full(n, 1.0 / n),
-        tips_a,
-        grounded=tips_a[:, 1] < 0.06,
-    )
+    return stick_tree(names, parents, pos, tips)
 
 
 @pytest.mark.parametrize("hat", [False, True])
@@ -851,15 +855,7 @@ def test_a_head_on_a_neck_keeps_both() -> None:
         pos += [[0.15 * x, 0.75, 0], [0.1 * x, 0.48, 0]]
         tips += [[0.5 * x, 0.75, 0], [0.1 * x, 0.0, 0.05]]
         share += [0.0825, 0.0825]
-    tips_a = np.array(tips, float)
-    rig = MapTree(
-        tuple(names),
-        np.array(parents, np.int64),
-        np.array(pos, float),
-        np.array(share) / sum(share),
-        tips_a,
-        grounded=tips_a[:, 1] < 0.06,
-    )
+    rig = stick_tree(names, parents, pos, tips, share)
     low, low_parents, comps = one_limb_per_joint(rig)
     got = dict(
         zip(rig.names, map_skeletons(rig, low, low_parents, comps, clip).source_names, strict=True)

@@ -649,9 +649,7 @@ def _one_rig_limb_per_clip_limb(
     # stood still). Higher up it is on the head, above where a clip's limbs
     # leave the trunk (the KayKit Knight's eyes, on the arms' side), and
     # follows its parent, as does a piece whose larger limb has none.
-    subtree = rig.share.astype(np.float64).copy()
-    for j in range(rig.n - 1, 0, -1):
-        subtree[rig.parents[j]] += subtree[j]
+    subtree = _subtree_sums(rig.parents, rig.share.astype(np.float64))
     largest: dict[int, float] = {}
     largest_at: dict[int, float] = {}  # where the largest leaves the trunk
     for i in np.flatnonzero(kept).tolist():
@@ -719,6 +717,14 @@ def _twin_branches(rig: MapTree, r_br: list[np.ndarray], r_side: np.ndarray) -> 
         k = int(np.argmin(far))
         if far[k] <= tolerances.MAPPING_SIDE_MARGIN:
             out[i] = k
+    return out
+
+
+def _subtree_sums(parents: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """(N,) the sum of *values* over each node's subtree; parents come first."""
+    out = values.copy()
+    for k in range(parents.shape[0] - 1, 0, -1):
+        out[parents[k]] += out[k]
     return out
 
 
@@ -790,12 +796,11 @@ def _head_by_attachment(
         return source
     r_side = _sides(rig)
     chest_sub_m = _subtree(motion.parents, chest_m)
+    m_grounded_below = _subtree_sums(motion.parents, motion.grounded.astype(np.float64)) > 0
     m_arm_limb = {
         int(f)
         for f in range(motion.n)
-        if m_limb[f] == f
-        and chest_sub_m[f]
-        and not bool(motion.grounded[_subtree(motion.parents, f)].any())
+        if m_limb[f] == f and chest_sub_m[f] and not m_grounded_below[f]
     }
     arm_roots = sorted(
         {
@@ -813,12 +818,10 @@ def _head_by_attachment(
     chest_r = max(holders, key=lambda h: (mid[h], -h))
     arm_mask = np.zeros(rig.n, bool)
     arm_mask[arm_roots] = True
-    head_r = trunk_r & _subtree(rig.parents, chest_r) & (mid > mid[chest_r])
+    holds = _subtree_sums(rig.parents, (rig.grounded | arm_mask).astype(np.float64)) > 0
+    head_r = trunk_r & _subtree(rig.parents, chest_r) & (mid > mid[chest_r]) & ~holds
     head_r[chest_r] = False
-    for k in np.flatnonzero(head_r).tolist():
-        below = _subtree(rig.parents, k)
-        if rig.grounded[below].any() or arm_mask[below].any():
-            head_r[k] = False
+    carried = _subtree_sums(rig.parents, rig.share.astype(np.float64))
     m_side = _sides(motion)
     head_m = (m_side == 0) & (m_limb < 0) & chest_sub_m
     head_m[chest_m] = False
@@ -837,8 +840,7 @@ def _head_by_attachment(
         # above it, a joint that stands on a neck (a piece at most
         # MAPPING_NECK_SHARE of it) keeps a clip joint of the head deeper than
         # the one turning the neck; else it follows (a hat, a face plate)
-        carried = float(rig.share[_subtree(rig.parents, k)].sum())
-        neck = float(rig.share[p]) <= tolerances.MAPPING_NECK_SHARE * carried
+        neck = float(rig.share[p]) <= tolerances.MAPPING_NECK_SHARE * float(carried[k])
         while p >= 0 and out[p] < 0:
             p = int(rig.parents[p])
         deeper = p < 0 or (out[k] != out[p] and bool(_subtree(motion.parents, int(out[p]))[out[k]]))
