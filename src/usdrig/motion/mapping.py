@@ -745,13 +745,18 @@ def _path_from_root(parents: np.ndarray, j: int) -> list[int]:
     return path[::-1]
 
 
-def _clip_chest(motion: MapTree, m_limb: np.ndarray) -> int:
-    """The clip's chest: the trunk joint its arms hang from (the deepest joint
-    above every limb that reaches no ground), or -1 when the clip has no arms."""
+def _clip_arms(motion: MapTree, m_limb: np.ndarray) -> list[int]:
+    """The first joints of the clip's arms: its limbs that reach no ground
+    (none without ground facts)."""
     if motion.grounded is None:
-        return -1
-    roots = [j for j in range(motion.n) if m_limb[j] == j]
-    arms = [j for j in roots if not bool(motion.grounded[_subtree(motion.parents, j)].any())]
+        return []
+    grounded_below = _subtree_sums(motion.parents, motion.grounded.astype(np.float64)) > 0
+    return [j for j in range(motion.n) if m_limb[j] == j and not grounded_below[j]]
+
+
+def _clip_chest(motion: MapTree, arms: list[int]) -> int:
+    """The clip's chest: the trunk joint its arms (their first joints, *arms*)
+    hang from, the deepest joint above them all; -1 without arms."""
     if not arms:
         return -1
     common = _path_from_root(motion.parents, int(motion.parents[arms[0]]))
@@ -791,17 +796,13 @@ def _head_by_attachment(
     """
     if rig.grounded is None:
         return source
-    chest_m = _clip_chest(motion, m_limb)
+    clip_arms = _clip_arms(motion, m_limb)
+    chest_m = _clip_chest(motion, clip_arms)
     if chest_m < 0:
         return source
     r_side = _sides(rig)
     chest_sub_m = _subtree(motion.parents, chest_m)
-    m_grounded_below = _subtree_sums(motion.parents, motion.grounded.astype(np.float64)) > 0
-    m_arm_limb = {
-        int(f)
-        for f in range(motion.n)
-        if m_limb[f] == f and chest_sub_m[f] and not m_grounded_below[f]
-    }
+    m_arm_limb = set(clip_arms)  # all below the chest, which is above them all
     arm_roots = sorted(
         {
             int(r_limb[k])
