@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -303,3 +305,69 @@ def test_a_leaf_chunk_points_where_the_clips_chain_points(shared_data, tmp_path)
     fid = rigeval(shared_data, out, motion=clip)["fidelity"]
     assert fid["angle_median_deg"] <= 10.0, fid
     assert fid["chunks_within_30deg"] == 1.0, fid
+
+
+def test_a_leaf_pivoting_at_its_centre_turns_with_its_parent(robot) -> None:
+    """A limb leaf whose pivot is its parts' centre would spin in place, half into
+    its parent and half off it: the joint limits hold it to its parent, and say by
+    how much. Without limits it turns as the clip says; the demo robot's own
+    parts meet at their pivots, and none of them spins."""
+    from dataclasses import replace
+
+    details, motion = robot
+    an = animate(details, motion)
+    assert not an.rig_frame.spins.any()
+    rig_ = an.rig
+    src = an.motion_joints[np.maximum(an.mapping.source, 0)]
+    leaves = [
+        t
+        for t in range(1, rig_.n_joints)
+        if t not in rig_.joint_parents
+        and an.mapping.source[t] >= 0
+        and joint_side(motion.skeleton.names[src[t]]) is not None
+        and an.retargeted.held_degrees[t] == 0.0
+    ]
+    assert leaves
+    t = leaves[0]
+    s = details.samples
+    comps = np.flatnonzero(details.rig.component_joint == t)
+    centre = (s.centroid[comps] * s.area[comps, None]).sum(axis=0) / s.area[comps].sum()
+    pivots = details.rig.joint_positions.copy()
+    pivots[t] = centre
+    moved = replace(details, rig=replace(details.rig, joint_positions=pivots))
+    held = animate(moved, motion)
+    assert held.rig_frame.spins[t] and held.rig_frame.spins.sum() == 1
+    p = int(held.rig.joint_parents[t])
+    w = held.retargeted.world_rotations
+    np.testing.assert_allclose(w[:, t], w[:, p], atol=1e-9)
+    assert (held.retargeted.kept[:, t] == 0.0).all()
+    assert held.retargeted.held_degrees[t] > 1.0
+    assert t in held.retargeted.held_back
+    free = animate(moved, motion, joint_limits="none")
+    w = free.retargeted.world_rotations
+    turn = np.einsum("fji,fjk->fik", w[:, p], w[:, t])
+    cos = (np.trace(turn, axis1=1, axis2=2) - 1.0) / 2.0
+    assert np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).max() > 1.0
+
+
+def test_a_gun_barrel_housed_in_its_pod_turns_with_it(shared_data, tmp_path) -> None:
+    """The cyberpunk gun robot's barrels sit in their pods, touching them on
+    opposite sides, so each pivots at its centre; the mapping gives them the
+    clip's forearms. Spinning about their middles they had stood out of the pods
+    (rigeval's dislocation p95 walking 10.7 % of the height). Now they keep
+    their pods' turn, the mapping file lists them as held back, and the pods
+    still point where the clip's arms do."""
+    model = shared_data / "meshes" / "quaternius-cyberpunk" / "Enemy_Large_Gun.glb"
+    clip = shared_data / "motion" / "clips" / "cmu_12_01_walk.bvh"
+    out, mapping = tmp_path / "walk.usdc", tmp_path / "walk.json"
+    res = rig(model, clip, output=out, mapping_output=mapping)
+    an = res.animated
+    names = [n.rsplit("/", 1)[-1] for n in an.rig.joint_names]
+    spinning = {names[t] for t in np.flatnonzero(an.rig_frame.spins)}
+    assert spinning == {"Cylinder_001_22", "Cylinder_001_24"}
+    held = json.loads(mapping.read_text())["held_back"]
+    assert {"Cylinder_001_22", "Cylinder_001_24"} <= set(held)
+    assert all(held[j]["frames"] == 1.0 for j in spinning)
+    rep = rigeval(shared_data, out, motion=clip)
+    assert rep["animation"]["dislocation_p95_pct"] < 6.0, rep["animation"]
+    assert rep["fidelity"]["angle_median_deg"] <= 1.0, rep["fidelity"]

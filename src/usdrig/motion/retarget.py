@@ -29,7 +29,10 @@ orientation relative to their parent. With ``joint_limits="geometry"`` (the
 default) a driven joint's turn relative to its parent is then scaled down
 until its parts do not lift off the parent's (they may sink in or slide
 along them); with ``"meeting-points"`` until the points where they meet stay
-together (:mod:`usdrig.rig.attachment`).
+together (:mod:`usdrig.rig.attachment`). Under either, a limb joint on a leaf
+that pivots at its parts' centre (:func:`usdrig.motion.trees.spinning_leaves`)
+keeps none of its turn: it would spin in place, half into its parent and half
+off it.
 Every non-root joint stays at its rest offset from its parent (rigid parts do
 not stretch), so children stay attached where their parts meet the parent's.
 The root's translation is the travel of its source joint (horizontally since
@@ -217,6 +220,7 @@ def retarget(
     kept = np.ones((k, f))
     held_deg = np.zeros(k)
     starts = np.full(k, -1, np.int64)  # the clip joint each driven rig joint turns with
+    spins = rig_frame_.spins if rig_frame_.spins is not None else np.zeros(k, bool)
     chunk_cen = _chunk_centroids(rig.joint_parents, src, rig_frame_.centroids, rig_frame_.area)
     # Joint limits are solved 30 times a second and interpolated between.
     stride = max(1, round(motion.fps / 30.0))
@@ -251,7 +255,14 @@ def retarget(
                 guess = mul33(delta, c)
                 moved = np.swapaxes(guess @ v.T, 1, 2)  # (F, n, 3)
                 w_rot[t] = mul33(_align(moved, u_now), guess)
-            if p >= 0 and limited[t] and rig_frame_.meeting[t] is not None:
+            if p >= 0 and limited[t] and spins[t] and limb[s]:
+                # A leaf pivoting at its parts' centre would spin in place, its
+                # parts half into the parent and half off it: it keeps none of
+                # a limb's turn (trunk joints, a head, turn in place).
+                held_deg[t] = float(_turn_degrees(w_rot[p], w_rot[t]).max()) if f else 0.0
+                w_rot[t] = w_rot[p]
+                kept[t] = 0.0
+            elif p >= 0 and limited[t] and rig_frame_.meeting[t] is not None:
                 # Joint limits from geometry: the turn relative to the parent,
                 # scaled down until the parts still meet.
                 asked = _turn_degrees(w_rot[p], w_rot[t])

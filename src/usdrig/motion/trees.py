@@ -107,6 +107,9 @@ class RigFrame:
     # Each joint's meeting pairs with its parent (canonical, rest; None: nothing
     # to hold): its turns are limited so that they hold (usdrig.rig.attachment).
     meeting: tuple[MeetingPairs | None, ...] = ()
+    # (K,) bool: leaf joints that pivot at their parts' centre (spinning_leaves);
+    # the joint limits hold them to their parent. None: not known (no samples).
+    spins: np.ndarray | None = None
     facing: str = "+Z"  # the model's front, a signed axis of its file
     facing_source: str = "convention"  # "given", "convention" or model_facing's reason
 
@@ -168,7 +171,9 @@ def rig_frame(
         pick = np.unique(np.argmax(mine @ _DIRECTIONS.T, axis=0))
         support.append(mine[pick])
     meeting: tuple[MeetingPairs | None, ...] = ()
+    spins = None
     if samples is not None:
+        spins = spinning_leaves(rig, samples)
         meeting = meeting_pairs(
             samples.points @ m.T,
             rig.component_joint[samples.component],
@@ -194,9 +199,43 @@ def rig_frame(
         centre=centre,
         support=tuple(support),
         meeting=meeting,
+        spins=spins,
         facing=facing,
         facing_source=source,
     )
+
+
+def spinning_leaves(rig: Rig, samples: Samples) -> np.ndarray:
+    """(K,) bool: the rig's leaf joints that pivot at their parts' centre.
+
+    A limb joint's turn swings its parts about its pivot, and the retargeting
+    points them from the pivot to their centroid, where the clip's limb
+    points. A leaf whose parts' centroid lies within ``MAPPING_SPIN_CENTRE``
+    of their radius of gyration (of the surface samples) from its pivot has
+    no such direction: a turn spins it in place, and all of it moves against
+    its parent by the angle times its distance from the centre, half into the
+    parent and half off it, so the joint limits' share of pairs that hold
+    does not catch it. The cyberpunk gun robot's barrels, housed in their
+    pods and driven by the clip's forearms, had turned about their middles
+    and stood out of the pods.
+    """
+    k = rig.n_joints
+    out = np.zeros(k, bool)
+    has_child = np.zeros(k, bool)
+    has_child[rig.joint_parents[rig.joint_parents >= 0]] = True
+    for t in np.flatnonzero(~has_child).tolist():
+        comps = np.flatnonzero(rig.component_joint == t)
+        if comps.size == 0 or rig.joint_parents[t] < 0:
+            continue
+        w = samples.area[comps]
+        centre = (samples.centroid[comps] * w[:, None]).sum(axis=0) / max(float(w.sum()), 1e-300)
+        pts = np.concatenate(
+            [samples.points[samples.start[c] : samples.start[c + 1]] for c in comps]
+        )
+        gyration = float(np.sqrt(((pts - centre) ** 2).sum(axis=1).mean()))
+        off = float(np.linalg.norm(centre - rig.joint_positions[t]))
+        out[t] = gyration > 0 and off <= tolerances.MAPPING_SPIN_CENTRE * gyration
+    return out
 
 
 # The 26 directions of the 3 x 3 x 3 grid around the origin.
