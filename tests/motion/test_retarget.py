@@ -12,7 +12,7 @@ from usdrig import demo
 from usdrig.api import rig
 from usdrig.io import load_motion, load_scene
 from usdrig.motion.animate import animate, low_resolution_tree
-from usdrig.motion.frame import joint_side, reference_positions
+from usdrig.motion.frame import joint_side, motion_frame, reference_positions
 from usdrig.motion.kinematics import world_positions
 from usdrig.motion.retarget import _descendant_matrix, _limb_joints, _turn_start
 from usdrig.rig.build import RigOptions, rig_model
@@ -41,7 +41,8 @@ def bone_vectors_agree(an, motion, details) -> tuple[float, int]:
     pos = world_positions(motion) @ an.motion_frame.rotation.T
     w_pos = an.retargeted.world_positions
     sk = motion.skeleton
-    limb = _limb_joints(sk, reference_positions(motion, an.motion_frame), an.motion_frame.height)
+    fr = an.motion_frame
+    limb = _limb_joints(sk, reference_positions(motion, fr), fr.height, fr.hips)
     # The clip joint each driven rig joint turns with and points from
     # (retarget._turn_start): parents first.
     source = np.where(an.mapping.source >= 0, src, -1)
@@ -371,3 +372,24 @@ def test_a_gun_barrel_housed_in_its_pod_turns_with_it(shared_data, tmp_path) -> 
     rep = rigeval(shared_data, out, motion=clip)
     assert rep["animation"]["dislocation_p95_pct"] < 6.0, rep["animation"]
     assert rep["fidelity"]["angle_median_deg"] <= 1.0, rep["fidelity"]
+
+
+def test_limbs_are_told_from_the_hips_not_the_origin(shared_data) -> None:
+    """A clip's trunk is not a limb wherever its reference pose stands. The jesse
+    dance's and the Bandai walk's first frames stand 6 % of their height off the
+    origin, and their hips and spine (and the walk's head) had counted as limbs
+    (off the mirror plane): rest alignment and bone correction had turned the
+    rig's trunk onto them. A skeleton that names sides is read by its names; one
+    that names none by its pose, about its hips."""
+    from types import SimpleNamespace
+
+    for name in ("jesse_dance.bvh", "bandai_walk_active.bvh"):
+        motion = load_motion(shared_data / "motion" / "clips" / name)
+        fr = motion_frame(motion, "auto")
+        limb = _limb_joints(motion.skeleton, reference_positions(motion, fr), fr.height, fr.hips)
+        sided = np.array([joint_side(n) is not None for n in motion.skeleton.names])
+        assert np.array_equal(limb, sided), name
+    # No names: a pose 0.3 off the origin, hips at x = 0.3, arms 0.2 out.
+    sk = SimpleNamespace(names=("root", "spine", "head", "arm_a", "arm_b"))
+    pos = np.array([[0.3, 1.0, 0], [0.3, 1.3, 0], [0.31, 1.7, 0], [0.5, 1.4, 0], [0.1, 1.4, 0]])
+    np.testing.assert_array_equal(_limb_joints(sk, pos, 1.8, 0), [False, False, False, True, True])

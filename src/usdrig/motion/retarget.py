@@ -22,7 +22,8 @@ For a rig joint t driven by animation joint s:
   R_t(f) = Corr(f) D_s(f) C_t.
 
 Rest alignment and correction apply to limb joints (a side in the clip
-joint's name, or off its mirror plane); trunk joints (hips, spine, neck,
+joint's name; in a skeleton that names no sides, off its mirror plane through the
+hips); trunk joints (hips, spine, neck,
 head) take the clip joint's rotation change alone, R_t(f) = D_s(f), keeping
 the model's own upright posture. Joints without a source keep their rest
 orientation relative to their parent. With ``joint_limits="geometry"`` (the
@@ -207,7 +208,7 @@ def retarget(
         ref_rot = rot[:, frame.reference_frame]
 
     is_desc = _descendant_matrix(sk.parents)
-    limb = _limb_joints(sk, ref_pos, frame.height)
+    limb = _limb_joints(sk, ref_pos, frame.height, frame.hips)
     kids = children_lists(rig.joint_parents)
     piv = rig_frame_.pivots
     w_rot = np.empty((k, f, 3, 3))
@@ -378,8 +379,16 @@ def _hip_scale(
     return rf.height / height if height > 0 else 1.0
 
 
-def _limb_joints(sk, ref_pos: np.ndarray, height: float) -> np.ndarray:
+def _limb_joints(sk, ref_pos: np.ndarray, height: float, hips: int) -> np.ndarray:
     """(J,) bool: the clip joints of limbs (a side in the name, or off the mirror plane).
+
+    A skeleton that names the sides of its joints names every joint on a
+    side (as in the mapping, :func:`usdrig.motion.trees.motion_map_tree`):
+    there the names alone tell. Otherwise the mirror plane passes through the
+    hips (joint *hips*) of the reference pose. Measured from the origin, the
+    jesse dance's and the Bandai walk's first frames (standing 6 % of the
+    height off it) had made limbs of their hips and spine, and of the Bandai
+    walk's chest, neck and head.
 
     Rest alignment and bone correction apply to limbs only: a T-pose clip on
     an A-pose model is a difference of limbs, while two spines differ in
@@ -388,7 +397,9 @@ def _limb_joints(sk, ref_pos: np.ndarray, height: float) -> np.ndarray:
     tears it from its hips (measured on the Kenney toys).
     """
     named = np.array([joint_side(n) is not None for n in sk.names], bool)
-    return named | (np.abs(ref_pos[:, 0]) > 0.05 * height)
+    if named.any():
+        return named
+    return np.abs(ref_pos[:, 0] - ref_pos[hips, 0]) > 0.05 * height
 
 
 def _descendant_matrix(parents: np.ndarray) -> np.ndarray:
