@@ -166,3 +166,23 @@ def test_every_bad_fixture_is_one_line_exit_2_and_no_output(bad: Path, tmp_path:
     assert "Traceback" not in err
     assert not out.exists()
     assert bad.read_bytes() == before
+
+
+def test_a_negative_facing_is_a_value_not_an_option(tmp_path: Path, capsys) -> None:
+    """`--facing -Z` as users type it (argparse had read -Z as an option: "expected
+    one argument"), in the main job and in preview; both spellings give one stage."""
+    from usdrig.cli import joined_facing
+    from usdrig.demo import write_demo_inputs
+
+    assert joined_facing(["a", "--facing", "-Z", "b"]) == ["a", "--facing=-Z", "b"]
+    assert joined_facing(["--facing", "up"]) == ["--facing", "up"]  # argparse says what is wrong
+    assert joined_facing(["x", "--facing"]) == ["x", "--facing"]
+    robot, walk = write_demo_inputs(tmp_path)
+    spaced, joined = tmp_path / "spaced.usda", tmp_path / "joined.usda"
+    assert main([str(robot), str(walk), str(spaced), "--facing", "-Z", "--quiet"]) == 0
+    assert main([str(robot), str(walk), str(joined), "--facing=-Z", "--quiet"]) == 0
+    assert spaced.read_bytes() == joined.read_bytes()
+    sheet = tmp_path / "sheet.png"
+    args = ["preview", str(spaced), str(sheet), "--facing", "-Z", "--frames", "2", "--quiet"]
+    assert main(args) == 0
+    assert sheet.stat().st_size > 0

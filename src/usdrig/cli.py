@@ -186,6 +186,29 @@ def _positive_int(text: str) -> int:
 FACING_CHOICES = ("auto", "+X", "-X", "+Y", "-Y", "+Z", "-Z")
 
 
+def joined_facing(argv: Sequence[str]) -> list[str]:
+    """*argv* with ``--facing -Z`` written ``--facing=-Z``.
+
+    argparse reads a value that starts with a dash as an option of its own
+    (``--facing -Z`` failed with "expected one argument"); a signed axis after
+    ``--facing`` is its value.
+    """
+    out: list[str] = []
+    it = iter(argv)
+    for a in it:
+        if a == "--facing":
+            nxt = next(it, None)
+            if nxt is None:
+                out.append(a)
+            elif nxt in FACING_CHOICES:
+                out.append(f"--facing={nxt}")
+            else:
+                out.extend((a, nxt))
+        else:
+            out.append(a)
+    return out
+
+
 def _add_facing(p: argparse.ArgumentParser, help_text: str) -> None:
     p.add_argument("--facing", choices=FACING_CHOICES, default="auto", help=help_text)
 
@@ -939,6 +962,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _main(argv: list[str], debug: bool) -> int:
+    argv = joined_facing(argv)
     try:
         first = next((a for a in argv if not a.startswith("-")), None)
         if first is not None and first not in SUBCOMMANDS:
