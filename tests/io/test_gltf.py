@@ -190,8 +190,9 @@ def test_two_touching_boxes(tmp_path, container):
     assert scene.points.dtype == np.float64
     assert (scene.up_axis, scene.meters_per_unit) == ("Y", 1.0)
     assert scene.warnings == ()
-    # Touching boxes share the positions of the face they meet at: one island.
-    assert components.split(scene).n_components == 1
+    # Touching boxes share the positions of the face they meet at, but each is
+    # a closed prim, which welds only among its own vertices: two islands.
+    assert components.split(scene).n_components == 2
     assert components.split(scene, "prims").n_components == 2
 
 

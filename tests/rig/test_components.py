@@ -175,6 +175,8 @@ def _gltf_models() -> list[dict]:
 
 
 GLTF_MODELS = _gltf_models()
+# Models whose parts are closed prims that touch: the manifest's count welds them.
+CLOSED_BOXES = {"meshes/kenney-blocky/character-a.glb": 6}
 
 
 @pytest.mark.parametrize("entry", GLTF_MODELS, ids=[m["file"] for m in GLTF_MODELS])
@@ -182,7 +184,9 @@ def test_manifest_counts(shared_data, entry):
     scene = read_gltf(shared_data / entry["file"])
     model = components.split(scene)
     assert scene.triangles.shape[0] == entry["tris"]
-    parts = entry["parts"]
+    # The manifest welds across prims; closed prims weld only among themselves
+    # (usdrig.rig.components), which splits character-a.glb's touching boxes.
+    parts = CLOSED_BOXES.get(entry["file"], entry["parts"])
     assert model.n_components == parts
     assert scene.info["mesh_nodes"] == entry["mesh_nodes"]
     for key, info_key in (("skins", "skins"), ("artist_joints", "joints")):
@@ -213,26 +217,53 @@ def _grid_parts(scene: Scene) -> int:
     return int(connected_components(graph, directed=False)[0])
 
 
-def test_grid_and_distance_weld_differ_only_where_a_cell_edge_splits(shared_data):
-    """character-a.glb's boxes share vertices: the left arm's contact vertices
-    (x = 0.39999986) and the torso's (0.40000001) straddle a grid-cell edge, so
-    the manifest's grid weld keeps that arm apart (4 parts) while the
-    translation-invariant distance weld joins both arms to the torso (3)."""
+def test_touching_closed_boxes_stay_apart(shared_data):
+    """character-a.glb is six closed boxes, one glTF node each, touching face to
+    face. Welded across prims (the manifest's count) its legs were one part and
+    its right arm part of its torso: 4 parts by the grid weld (the left arm's
+    contact vertices, x = 0.39999986, and the torso's, 0.40000001, straddle a
+    cell edge) and 3 by the distance weld. A closed prim welds only among its
+    own vertices: its six nodes are its six parts by either weld, as by prim."""
     scene = read_gltf(shared_data / "meshes/kenney-blocky/character-a.glb")
-    assert components.split(scene, weld_method="grid").n_components == 4
-    assert _grid_parts(scene) == 4  # our grid weld is the manifest's method
-    assert components.split(scene, weld_method="distance").n_components == 3
-    assert components.split(scene, mode="prims").n_components == 6
+    assert _grid_parts(scene) == 4  # the manifest's method, across prims
+    assert components.closed_prims(
+        components.welded_corners(scene.points, scene.triangles)[0], scene.tri_prim
+    ).all()
+    grid = components.split(scene, weld_method="grid")
+    distance = components.split(scene, weld_method="distance")
+    prims = components.split(scene, mode="prims")
+    assert grid.n_components == distance.n_components == prims.n_components == 6
+    assert np.array_equal(grid.tri_component, prims.tri_component)
 
 
-# Every model but character-a.glb, where the methods differ (tested above).
-AGREEING = [m for m in GLTF_MODELS if not m["file"].endswith("character-a.glb")]
+def unit_box(x0: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """A closed unit cube from x = x0: 8 corners, 12 triangles."""
+    p = np.array([[x, y, z] for x in (x0, x0 + 1) for y in (0, 1) for z in (0, 1)], float)
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    return p, np.array([t for a, b, c, d in quads for t in ((a, b, c), (a, c, d))])
 
 
-@pytest.mark.parametrize("entry", AGREEING, ids=[m["file"] for m in AGREEING])
+def test_a_material_seam_between_two_open_prims_still_welds():
+    """Two closed boxes sharing a face, one prim each, stay two parts; one box
+    whose top and sides are two prims (two materials, each open along the seam)
+    is one part, as is a prim of two boxes sharing a face (a prim's own vertices
+    weld)."""
+    (a, ta), (b, tb) = unit_box(0.0), unit_box(1.0)
+    pts, tris = np.concatenate([a, b]), np.concatenate([ta, tb + len(a)])
+    prim = np.repeat([0, 1], len(ta))
+    assert components.split(make_scene(pts, tris, prim)).n_components == 2
+    assert components.split(make_scene(pts, tris)).n_components == 1
+    top = np.isclose(a[ta][:, :, 1], 1.0).all(axis=1)
+    halves = make_scene(a, ta, top.astype(np.int64))
+    assert not components.closed_prims(ta, halves.tri_prim).any()
+    assert components.split(halves).n_components == 1
+
+
+@pytest.mark.parametrize("entry", GLTF_MODELS, ids=[m["file"] for m in GLTF_MODELS])
 def test_distance_weld_agrees_elsewhere(shared_data, entry):
     scene = read_gltf(shared_data / entry["file"])
-    assert components.split(scene, weld_method="distance").n_components == entry["parts"]
+    parts = CLOSED_BOXES.get(entry["file"], entry["parts"])
+    assert components.split(scene, weld_method="distance").n_components == parts
 
 
 TRIMESH_MODELS = [

@@ -7,8 +7,17 @@ Two modes:
     Seams (UV, normal or material breaks) duplicate vertices at one position,
     so without welding a part falls apart into its seam patches. The weld
     tolerance is ``tolerances.WELD_RELATIVE`` times the bounding-box diagonal.
-    Islands may cross prims (two meshes that share vertex positions are one
-    part). Two weld methods:
+    Islands may cross prims: a part whose materials are two meshes is cut
+    open along the seam between them, and the weld closes it. A *closed* prim
+    (every edge of its welded surface run once each way by its own
+    triangles) has no seam to close: it is a whole surface, and a vertex it
+    shares with another prim is a touch, not a seam, so its vertices weld
+    only among themselves. kenney-blocky's character-a.glb is six boxes, one
+    glTF node each, touching face to face: welded across prims, its two legs
+    were one part (the character walked on one rigid block of legs) and its
+    right arm was part of its torso. Of the shared models only it changes
+    (4 -> 6 parts; the manifest and ``rigeval.py`` weld across prims and
+    count 4). Two weld methods:
 
     ``grid`` (default)
         Positions rounded to a grid of the tolerance, ``round(p / tol)``, equal
@@ -19,11 +28,11 @@ Two modes:
         Points within the tolerance of each other weld, transitively (a KD-tree
         radius query). It has no cell boundaries: two points a hair apart on
         either side of a cell edge still weld, so it is translation invariant.
-        The two differ on one shared model, kenney-blocky's character-a.glb,
-        whose boxes share vertices: there the contact vertices of ``arm-left``
-        and the torso (x = 0.39999986 and 0.40000001) straddle a cell edge,
-        so ``grid`` finds 4 parts and ``distance`` 3. Neither is a good rig of
-        that model: its parts are its glTF nodes (use ``prims``).
+        Across prims they would differ on one shared model, kenney-blocky's
+        character-a.glb, whose boxes share vertices: the contact vertices of
+        ``arm-left`` and the torso (x = 0.39999986 and 0.40000001) straddle a
+        cell edge, so ``grid`` welds 4 parts and ``distance`` 3. Its boxes are
+        closed prims, which weld only among themselves: 6 parts either way.
 ``prims``
     One component per prim (``Scene.tri_prim``), for models whose parts are
     separate meshes that touch.
@@ -117,7 +126,7 @@ def split(scene: Scene, mode: str = "islands", weld_method: str = "grid") -> Mod
             f"unknown weld method {weld_method!r}", hint=f"use one of {', '.join(WELD_METHODS)}"
         )
     if mode == "islands":
-        labels = _islands(scene.points, scene.triangles, weld_method)
+        labels = _islands(scene.points, scene.triangles, weld_method, scene.tri_prim)
     elif mode == "prims":
         labels = scene.tri_prim
     else:
@@ -196,18 +205,67 @@ def welded_corners(
     return group[corner.reshape(-1, 3)], point
 
 
-def _islands(points: np.ndarray, triangles: np.ndarray, weld_method: str) -> np.ndarray:
+def closed_prims(welded: np.ndarray, tri_prim: np.ndarray) -> np.ndarray:
+    """(P,) bool: the prims whose welded surface is closed and oriented: each edge
+    of it runs once in each direction among the prim's own triangles (*welded*:
+    (T, 3) welded corners). A triangle repeated in one winding, or a sheet's
+    edge, leaves the prim open."""
+    n_prims = int(tri_prim.max()) + 1 if tri_prim.size else 0
+    closed = np.zeros(n_prims, bool)
+    if welded.shape[0] == 0:
+        return closed
+    tail = welded.ravel().astype(np.int64)
+    head = welded[:, [1, 2, 0]].ravel().astype(np.int64)
+    prim = np.repeat(tri_prim.astype(np.int64), 3)
+    n_v = int(welded.max()) + 1
+    ordered = np.sort((prim * n_v + tail) * n_v + head)
+    backs = np.sort((prim * n_v + head) * n_v + tail)
+    twice = ordered[1:] == ordered[:-1]  # an edge run twice the same way
+    # an edge no triangle runs back: a boundary (both sorted: a merge, not a search)
+    at = np.minimum(np.searchsorted(backs, ordered), backs.shape[0] - 1)
+    bad = backs[at] != ordered
+    closed[tri_prim] = True
+    closed[ordered[bad] // n_v // n_v] = False
+    closed[ordered[1:][twice] // n_v // n_v] = False
+    return closed
+
+
+def _islands(
+    points: np.ndarray, triangles: np.ndarray, weld_method: str, tri_prim: np.ndarray
+) -> np.ndarray:
     """(T,) island label per triangle, labels in no particular order."""
     if triangles.shape[0] == 0:
         return np.zeros(0, dtype=np.int64)
     v, point = welded_corners(points, triangles, weld_method)
+    corners = v
     n = point.shape[0]
+    # A closed prim's corners are its own, (welded vertex, prim), where it
+    # shares a vertex with another prim; elsewhere the welded vertex is enough.
+    n_prims = int(tri_prim.max()) + 1
+    flat, prim = v.ravel(), np.repeat(tri_prim, 3)
+    some = np.empty(n, np.int64)
+    some[flat] = prim  # one prim of each welded vertex
+    shared = np.zeros(n, bool)
+    shared[flat[prim != some[flat]]] = True  # vertices of two prims or more
+    if shared.any():
+        touching = np.zeros(n_prims, bool)
+        touching[prim[shared[flat]]] = True
+        sel = touching[tri_prim]
+        closed = np.zeros(n_prims, bool)
+        found = closed_prims(v[sel], tri_prim[sel])
+        closed[: found.shape[0]] = found & touching[: found.shape[0]]
+        if closed.any():
+            own = np.where(closed[tri_prim], tri_prim, -1).astype(np.int64) + 1
+            key = v.astype(np.int64) * (n_prims + 1) + own[:, None]
+            _, corners = np.unique(key, return_inverse=True)
+            corners = corners.reshape(-1, 3)
+            n = int(corners.max()) + 1
     # Two edges per triangle connect all three corners.
-    rows = np.concatenate([v[:, 0], v[:, 1]])
-    cols = np.concatenate([v[:, 1], v[:, 2]])
+    rows = np.concatenate([corners[:, 0], corners[:, 1]])
+    cols = np.concatenate([corners[:, 1], corners[:, 2]])
     graph = coo_matrix((np.ones(rows.shape[0], np.int8), (rows, cols)), (n, n))
     _, label = connected_components(graph, directed=False)
-    return label[v[:, 0]].astype(np.int64)
+    return label[corners[:, 0]].astype(np.int64)
 
 
 def _number_by_first(labels: np.ndarray) -> np.ndarray:
