@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import networkx as nx
 import numpy as np
 import pytest
@@ -367,6 +369,54 @@ def test_the_trunk_joins_the_tree_first() -> None:
     assert frozenset((0, 3)) in tree_edges(trunk)
     # and each half of the chest hangs from the trunk, not from the other half
     assert frozenset((1, 2)) not in tree_edges(trunk)
+
+
+def tree_edges(tree) -> set[frozenset[int]]:
+    return {
+        frozenset((int(tree.order[k]), int(tree.order[p])))
+        for k, p in enumerate(tree.parents.tolist())
+        if p >= 0
+    }
+
+
+def test_twins_hang_from_the_trunk_and_a_cut_piece_from_its_part() -> None:
+    """build_tree(sides=, cuts=): two box legs pressed against each other more
+    than against the torso hang from the torso, not one from the other; a
+    forearm cut out of an arm, pressed against the torso more than against its
+    upper arm, hangs from the upper arm."""
+    # clusters: 0 torso (plane), 1 left leg, 2 right leg, 3 upper arm, 4 forearm (left)
+    labels = np.arange(5)
+    edges = np.array([[0, 1], [0, 2], [1, 2], [0, 3], [0, 4], [3, 4]])
+    meet = np.zeros((6, 3))
+    weight = np.array([10.0, 10.0, 25.0, 20.0, 20.0, 5.0])
+    centres = np.array([[0.0, 1.4, 0], [0.2, 0.5, 0], [-0.2, 0.5, 0], [0.6, 1.6, 0], [0.6, 1.1, 0]])
+    central = np.array([True, False, False, False, False])
+    plain = tree_edges(build_tree(labels, 5, edges, meet, weight, centres, np.ones(5), central))
+    assert frozenset((1, 2)) in plain and frozenset((3, 4)) not in plain
+    sides = np.array([1, 2, 4, 2, 0])
+    tree = tree_edges(
+        build_tree(labels, 5, edges, meet, weight, centres, np.ones(5), central, sides, [(3, 4)])
+    )
+    assert tree == {frozenset(e) for e in ((0, 1), (0, 2), (0, 3), (3, 4))}
+
+
+def test_an_arm_against_a_leg_stays_an_arm() -> None:
+    """The branch and cycle criteria do not join a part reaching the ground with
+    one that does not, both off the mirror plane and both touching a part of it
+    (Kenney blocky's box arm against its box leg, both off its torso)."""
+    # nodes: 0 torso (plane), 1 leg (grounded), 2 arm, 3 head (plane), 4 other leg
+    edges = np.array([[0, 1], [0, 2], [1, 2], [0, 3], [2, 3], [0, 4], [1, 4]])
+    touch = np.full((7, 2), 30.0)
+    centres = np.array([[0.0, 1.4, 0], [0.2, 0.5, 0], [0.6, 1.3, 0], [0, 2.3, 0], [-0.2, 0.5, 0]])
+    base = ClusterInput(centres, np.ones(5), np.full(5, 300), edges, touch, 3.0)
+    sides = np.array([1, 2, 2, 1, 4])
+    grounded = np.array([False, True, False, False, True])
+    for crit in (Criteria(branch="both", cycle=False), Criteria(branch="", cycle=True)):
+        merged = collapse(base, crit, sides=sides)
+        assert merged.labels[1] == merged.labels[2]  # ground unknown: one limb
+        known = replace(base, grounded=grounded, part_sides=sides)
+        apart = collapse(known, crit, sides=sides)
+        assert apart.labels[1] != apart.labels[2]
 
 
 def test_bridges_match_networkx_on_random_graphs() -> None:

@@ -340,3 +340,41 @@ def test_mirror_twins_get_mirrored_joints(shared_data: Path, model: str) -> None
     pairs, differ = twin_asymmetry(res.rig.component_joint, twins)
     assert differ == 0, (pairs, differ)
     assert pairs >= 3
+
+
+def test_a_box_character_gets_legs_arms_and_elbows(shared_data, tmp_path) -> None:
+    """Kenney blocky character-a: six closed boxes pressed face to face. Welded
+    across its nodes its legs had been one part; apart, its box arms had joined
+    the legs they hang against (the branch criterion), the legs had hung from each
+    other and the elbow cut's forearms from the torso. Now the torso carries two
+    legs, two arms (each forearm on its upper arm) and the head, and the main job
+    drives them as the clip's legs, arms, forearms and neck."""
+    from usdrig.api import rig
+
+    model = shared_data / "meshes" / "kenney-blocky" / "character-a.glb"
+    details = rig_model(split(load_scene(model)))
+    r = details.rig
+    names = [n.rsplit("/", 1)[-1] for n in r.joint_names]
+    parent = {names[k]: names[p] if p >= 0 else None for k, p in enumerate(r.joint_parents)}
+    # the glTF node each joint's boxes came from (the arms cut in two)
+    node = {
+        names[int(j)]: src.split(":")[1].split("/")[0]
+        for j, src in zip(r.component_joint, r.model.component_source, strict=True)
+    }
+    torso = next(n for n, box in node.items() if box == "torso")
+    assert parent[torso] is None  # the root
+    for limb in ("leg_left", "leg_right", "arm_left", "arm_right", "head"):
+        assert parent[limb] == torso, (limb, parent)
+    assert parent["arm_left_1"] == "arm_left" and parent["arm_right_1"] == "arm_right"
+    assert node["leg_left"] == "leg-left" and node["arm_left_1"] == "arm-left"
+    # every box (and each half of an arm) its own joint
+    assert len(set(r.component_joint.tolist())) == r.model.n_components == 8
+    clip = shared_data / "motion" / "clips" / "cmu_12_01_walk.bvh"
+    res = rig(model, clip, output=tmp_path / "walk.usdc")
+    got = {
+        n.rsplit("/", 1)[-1]: s
+        for n, s in zip(res.animated.rig.joint_names, res.mapping.source_names, strict=True)
+    }
+    assert (got["leg_left"], got["leg_right"]) == ("LeftUpLeg", "RightUpLeg"), got
+    assert (got["arm_left"], got["arm_left_1"]) == ("LeftArm", "LeftForeArm"), got
+    assert (got["arm_right"], got["arm_right_1"]) == ("RightArm", "RightForeArm"), got

@@ -81,9 +81,20 @@ class RigResult:
     timings: dict = field(default_factory=dict)
 
 
-def cluster_input(graph: ContactGraph, samples: Samples, diagonal: float) -> ClusterInput:
-    """The clustering's view of a contact graph."""
+def cluster_input(
+    graph: ContactGraph, samples: Samples, diagonal: float, up: int | None = None
+) -> ClusterInput:
+    """The clustering's view of a contact graph; with *up* (the up axis' index)
+    which components reach the ground (within ``MAPPING_GROUND_REACH`` of the
+    height of the lowest sample)."""
     counts = np.diff(samples.start)
+    grounded = None
+    if up is not None and samples.points.shape[0]:
+        y = samples.points[:, up]
+        low = np.full(samples.area.shape[0], np.inf)
+        np.minimum.at(low, samples.component, y)
+        ground = float(y.min())
+        grounded = low <= ground + tolerances.MAPPING_GROUND_REACH * (float(y.max()) - ground)
     return ClusterInput(
         centres=samples.centroid,
         areas=samples.area,
@@ -91,7 +102,23 @@ def cluster_input(graph: ContactGraph, samples: Samples, diagonal: float) -> Clu
         edges=graph.edges,
         touch=graph.touch.astype(np.float64),
         diagonal=diagonal,
+        grounded=grounded,
     )
+
+
+def _cut_pairs(labels: np.ndarray, cut_apart: np.ndarray | None) -> list[tuple[int, int]]:
+    """(cluster of the rest, cluster of the piece cut out) of every cut of a part
+    (codes 2g and 2g + 1 of *cut_apart*, one column per set of cuts)."""
+    if cut_apart is None:
+        return []
+    out: list[tuple[int, int]] = []
+    for col in cut_apart.reshape(labels.shape[0], -1).T:
+        for g in np.unique(col[col >= 0] // 2).tolist():
+            rest = np.unique(labels[col == 2 * g])
+            piece = np.unique(labels[col == 2 * g + 1])
+            if rest.size == 1 and piece.size == 1:
+                out.append((int(rest[0]), int(piece[0])))
+    return out
 
 
 def _apart_columns(*codes: np.ndarray | None) -> np.ndarray | None:
@@ -195,7 +222,7 @@ def _rig_parts(
     graph = contact_graph(model, samples, epsilon=opts.epsilon)
     t["contact_graph"] = t.get("contact_graph", 0.0) + time.perf_counter() - t0
     t0 = time.perf_counter()
-    inp = cluster_input(graph, samples, diagonal)
+    inp = cluster_input(graph, samples, diagonal, up)
     preset = model.scene.prims.groups[model.component_prim] if opts.prim_groups else None
     if preset is not None and cut_apart is not None:
         # a limb cut out of its part leaves the part's rigid group: the
@@ -208,6 +235,7 @@ def _rig_parts(
     limb_apart = cut_apart
     if opts.symmetry:
         side, twins, axis, mid = sides_twins_and_plane(samples.centroid, samples.area, diagonal)
+        inp = replace(inp, part_sides=side)
     high = None
     if opts.symmetry and opts.narrowing:
         # Where a piece of the trunk narrows into a limb, the two never share a
@@ -238,6 +266,7 @@ def _rig_parts(
     t0 = time.perf_counter()
     weight = np.maximum(graph.touch.sum(axis=1).astype(np.float64), 1.0)
     central = None
+    masks = None
     if side is not None:
         masks = np.zeros(high.n_clusters, np.int64)
         np.bitwise_or.at(masks, high.labels, side)
@@ -251,6 +280,8 @@ def _rig_parts(
         samples.centroid,
         samples.area,
         central,
+        masks,
+        _cut_pairs(high.labels, cut_apart),
     )
     # Joint k is cluster tree.order[k]; every component follows its cluster's joint.
     joint_of_cluster = np.empty(high.n_clusters, np.int64)

@@ -88,6 +88,13 @@ class ClusterInput:
     edges: np.ndarray  # (E, 2) int64, i < j
     touch: np.ndarray  # (E, 2) samples of edges[:,0] near edges[:,1], and vice versa
     diagonal: float  # bounding-box diagonal of the model
+    # (C,) bool: the component reaches the model's lowest point (within
+    # MAPPING_GROUND_REACH of its height: a foot, a wheel); None: unknown.
+    grounded: np.ndarray | None = None
+    # (C,) int: each component's symmetry side bits (usdrig.rig.symmetry.sides)
+    # for telling an arm from a leg of one side, also where the collapse itself
+    # runs without sides (the low-resolution graph); None: unknown.
+    part_sides: np.ndarray | None = None
 
     @property
     def n_nodes(self) -> int:
@@ -181,6 +188,12 @@ class _State:
         # Original nodes each node is a satellite of (see Criteria.satellite).
         self.sat_hosts = _satellite_hosts(self.nbr)
         self.size = np.ones(n, np.int64)
+        self.grounded = (
+            np.zeros(n, bool) if inp.grounded is None else inp.grounded.astype(bool).copy()
+        )
+        self.part_side = (
+            np.zeros(n, np.int64) if inp.part_sides is None else inp.part_sides.astype(np.int64)
+        ).copy()
         self.members: list[list[int]] = [[a] for a in range(n)]
         self.history: list[tuple[int, int]] = []
         self.costs: list[float] = []
@@ -205,6 +218,23 @@ class _State:
         shape = float(np.dot(m, np.dot(q, m)))
         length = math.dist(pi, pj)
         return w1 * shape + w2 * length * (self.sum_lengths(i) + self.sum_lengths(j))
+
+    def _arm_on_leg(self, i: int, j: int) -> bool:
+        """Are i and j a leg and an arm off one trunk: off the mirror plane, both
+        touching a node of the plane, one reaching the ground and the other not?
+
+        The branch criterion makes one limb of two junctions, and the cycle
+        criterion of the edge of a loop (arm, leg and trunk touch each other);
+        an arm hanging against a leg (Kenney blocky's box arms press on its box
+        legs) is a second limb of the trunk both leave.
+        """
+        if self.grounded[i] == self.grounded[j]:
+            return False
+        side = self.part_side
+        if (side[i] | side[j]) & _CENTRE_ONLY:
+            return False  # a piece of the trunk is no limb
+        shared = self.nbr[i].keys() & self.nbr[j].keys()
+        return any(int(side[k]) & _CENTRE_ONLY for k in shared)
 
     def _apart(self, i: int, j: int) -> bool:
         """Would joining i and j put both sides of an apart group in one node?"""
@@ -249,7 +279,7 @@ class _State:
                     and self.area[sat] <= crit.satellite * self.area[host]
                 ):
                     return True
-        if crit.branch == "both" and di > 2 and dj > 2:
+        if crit.branch == "both" and di > 2 and dj > 2 and not self._arm_on_leg(i, j):
             if crit.branch_on_plane or mask != _CENTRE_ONLY:
                 return True
             if crit.nested > 0:
@@ -261,7 +291,7 @@ class _State:
         if crit.branch == "either" and (di > 2 or dj > 2):
             return True
         e = self.nbr[i][j]
-        if crit.cycle and (e[0] > 1 or e[3] > 0):
+        if crit.cycle and (e[0] > 1 or e[3] > 0) and not self._arm_on_leg(i, j):
             return True
         if crit.min_area > 0 and min(self.area[i], self.area[j]) < crit.min_area * self.total_area:
             return True
@@ -373,6 +403,8 @@ class _State:
         self.q[i] += self.q[j]
         self.area[i] += self.area[j]
         self.samples[i] += self.samples[j]
+        self.grounded[i] |= self.grounded[j]
+        self.part_side[i] |= self.part_side[j]
         self.size[i] += self.size[j]
         self.members[i] += self.members[j]
         self.members[j] = []

@@ -93,6 +93,8 @@ def build_tree(
     node_centres: np.ndarray,
     node_areas: np.ndarray,
     central: np.ndarray | None = None,
+    sides: np.ndarray | None = None,
+    cuts: list[tuple[int, int]] | None = None,
 ) -> JointTree:
     """Root, spanning tree and pivots of a clustering.
 
@@ -111,6 +113,18 @@ def build_tree(
         trunk is one subtree and a limb never carries a piece of it: BrainStem's
         neck ring touches both halves of its chest, more than the spine below
         it, and had hung the head and the right arm from the left half.
+    sides : (K,) int, optional
+        Each cluster's side bits (1 the mirror plane, 2 and 4 its two sides).
+        An edge between a cluster of one side only and one of the other joins
+        the tree after every other edge: a limb hangs from the trunk, not from
+        its mirror twin (Kenney blocky's box legs press against each other
+        more than against its torso, and one leg had been the other's parent).
+    cuts : (cluster, cluster) pairs, optional
+        The two pieces of a part the rig cut (a forearm and its upper arm, a
+        leg and the body it was cut out of): their edge joins the tree first,
+        so the cut-out piece hangs from the rest of its part, a chain from the
+        trunk, whatever else it presses against (Kenney blocky's box forearm
+        touches its torso more than its upper arm, and had hung from it).
     """
     c = labels.shape[0]
     ends = node_centres[node_edges]
@@ -140,6 +154,14 @@ def build_tree(
     cost = (wsum.max() + 1.0) - wsum
     if central is not None:
         cost = cost + np.where(central[ca] & central[cb], 0.0, wsum.max() + 1.0)
+    if sides is not None:
+        one_side = (sides == 2) | (sides == 4)
+        across = one_side[ca] & one_side[cb] & (sides[ca] != sides[cb])
+        cost = cost + np.where(across, 2.0 * (wsum.max() + 1.0), 0.0)
+    if cuts:
+        pair = {(min(a, b), max(a, b)) for a, b in cuts if a != b}
+        first = np.array([(int(x), int(y)) in pair for x, y in zip(ca, cb, strict=True)], bool)
+        cost = np.where(first, 0.5, cost)  # below every other edge's (at least 1)
     mst = minimum_spanning_tree(coo_matrix((cost, (ca, cb)), shape=(n_clusters,) * 2)).tocoo()
     sym = coo_matrix(
         (np.r_[mst.data, mst.data], (np.r_[mst.row, mst.col], np.r_[mst.col, mst.row])),
