@@ -172,10 +172,9 @@ MAPPING_NECK_SHARE: float = 0.5
 # Ours: a rig leaf whose parts' centroid is within this fraction of their radius
 # of gyration from its pivot turns in place, and the joint limits hold it to its
 # parent when a clip limb joint drives it (usdrig.motion.trees.spinning_leaves).
-# Over the limb chain ends of
-# the 17 shared characters walking, the cyberpunk gun robot's barrels are at
-# 0.02 and the next (Enemy_Large's toes) at 0.22; a limb hanging from its end
-# is at 0.5 or more.
+# Over the limb chain ends of the 17 shared characters walking, the cyberpunk
+# gun robot's barrels are at 0.02 and the next (Enemy_Large's toes) at 0.22; a
+# limb hanging from its end is at 0.5 or more.
 MAPPING_SPIN_CENTRE: float = 0.1
 # A part whose neighbours (two or more) all touch one host part too, with at
 # most this fraction of the host's area, collapses into the host (tufts of hair

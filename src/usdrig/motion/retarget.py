@@ -22,10 +22,10 @@ For a rig joint t driven by animation joint s:
   R_t(f) = Corr(f) D_s(f) C_t.
 
 Rest alignment and correction apply to limb joints (a side in the clip
-joint's name; in a skeleton that names no sides, off its mirror plane through the
-hips); trunk joints (hips, spine, neck,
-head) take the clip joint's rotation change alone, R_t(f) = D_s(f), keeping
-the model's own upright posture. Joints without a source keep their rest
+joint's name; in a skeleton that names no sides, off its mirror plane through
+the hips); trunk joints (hips, spine, neck, head) take the clip joint's
+rotation change alone, R_t(f) = D_s(f), keeping the model's own upright
+posture. Joints without a source keep their rest
 orientation relative to their parent. With ``joint_limits="geometry"`` (the
 default) a driven joint's turn relative to its parent is then scaled down
 until its parts do not lift off the parent's (they may sink in or slide

@@ -173,7 +173,7 @@ def rig_frame(
     meeting: tuple[MeetingPairs | None, ...] = ()
     spins = None
     if samples is not None:
-        spins = spinning_leaves(rig, samples)
+        spins = spinning_leaves(rig, samples, cen)
         meeting = meeting_pairs(
             samples.points @ m.T,
             rig.component_joint[samples.component],
@@ -205,37 +205,31 @@ def rig_frame(
     )
 
 
-def spinning_leaves(rig: Rig, samples: Samples) -> np.ndarray:
+def spinning_leaves(rig: Rig, samples: Samples, centres: np.ndarray) -> np.ndarray:
     """(K,) bool: the rig's leaf joints that pivot at their parts' centre.
 
-    A limb joint's turn swings its parts about its pivot, and the retargeting
-    points them from the pivot to their centroid, where the clip's limb
-    points. A leaf whose parts' centroid lies within ``MAPPING_SPIN_CENTRE``
-    of their radius of gyration (of the surface samples) from its pivot has
-    no such direction: a turn spins it in place, and all of it moves against
-    its parent by the angle times its distance from the centre, half into the
-    parent and half off it, so the joint limits' share of pairs that hold
-    does not catch it. The cyberpunk gun robot's barrels, housed in their
-    pods and driven by the clip's forearms, had turned about their middles
-    and stood out of the pods.
+    *centres*: (K, 3) each joint's area-weighted centroid of its parts, model
+    space. A limb joint's turn swings its parts about its pivot, and the
+    retargeting points them from the pivot to their centroid, where the clip's
+    limb points. A leaf whose parts' centroid lies within
+    ``MAPPING_SPIN_CENTRE`` of their radius of gyration (of the surface
+    samples) from its pivot has no such direction: a turn spins it in place,
+    and all of it moves against its parent by the angle times its distance
+    from the centre, half into the parent and half off it, so the joint
+    limits' share of pairs that hold does not catch it. The cyberpunk gun
+    robot's barrels, housed in their pods and driven by the clip's forearms,
+    had turned about their middles and stood out of the pods.
     """
     k = rig.n_joints
-    out = np.zeros(k, bool)
-    has_child = np.zeros(k, bool)
-    has_child[rig.joint_parents[rig.joint_parents >= 0]] = True
-    for t in np.flatnonzero(~has_child).tolist():
-        comps = np.flatnonzero(rig.component_joint == t)
-        if comps.size == 0 or rig.joint_parents[t] < 0:
-            continue
-        w = samples.area[comps]
-        centre = (samples.centroid[comps] * w[:, None]).sum(axis=0) / max(float(w.sum()), 1e-300)
-        pts = np.concatenate(
-            [samples.points[samples.start[c] : samples.start[c + 1]] for c in comps]
-        )
-        gyration = float(np.sqrt(((pts - centre) ** 2).sum(axis=1).mean()))
-        off = float(np.linalg.norm(centre - rig.joint_positions[t]))
-        out[t] = gyration > 0 and off <= tolerances.MAPPING_SPIN_CENTRE * gyration
-    return out
+    joint = rig.component_joint[samples.component]
+    d2 = ((samples.points - centres[joint]) ** 2).sum(axis=1)
+    count = np.bincount(joint, minlength=k)
+    gyration = np.sqrt(np.bincount(joint, weights=d2, minlength=k) / np.maximum(count, 1))
+    off = np.linalg.norm(centres - rig.joint_positions, axis=1)
+    leaf = np.ones(k, bool)
+    leaf[rig.joint_parents[rig.joint_parents >= 0]] = False
+    leaf &= rig.joint_parents >= 0
+    return leaf & (count > 0) & (gyration > 0) & (off <= tolerances.MAPPING_SPIN_CENTRE * gyration)
 
 
 # The 26 directions of the 3 x 3 x 3 grid around the origin.

@@ -23,7 +23,7 @@ from usdrig.rig.contact import ContactGraph, contact_graph
 from usdrig.rig.elbows import find_elbows
 from usdrig.rig.limbs import find_limbs
 from usdrig.rig.narrowing import lateral_limbs, mirrored_groups
-from usdrig.rig.rigged import Rig, grounded_joints, hips_pivot, joint_depths
+from usdrig.rig.rigged import Rig, ground_reach, grounded_joints, hips_pivot, joint_depths
 from usdrig.rig.sampling import Samples, sample_components
 from usdrig.rig.symmetry import CENTRE, sides_twins_and_plane
 from usdrig.rig.tree import build_tree
@@ -93,8 +93,7 @@ def cluster_input(
         y = samples.points[:, up]
         low = np.full(samples.area.shape[0], np.inf)
         np.minimum.at(low, samples.component, y)
-        ground = float(y.min())
-        grounded = low <= ground + tolerances.MAPPING_GROUND_REACH * (float(y.max()) - ground)
+        grounded = low <= ground_reach(y)
     return ClusterInput(
         centres=samples.centroid,
         areas=samples.area,

@@ -188,12 +188,10 @@ class _State:
         # Original nodes each node is a satellite of (see Criteria.satellite).
         self.sat_hosts = _satellite_hosts(self.nbr)
         self.size = np.ones(n, np.int64)
-        self.grounded = (
-            np.zeros(n, bool) if inp.grounded is None else inp.grounded.astype(bool).copy()
-        )
+        self.grounded = np.zeros(n, bool) if inp.grounded is None else inp.grounded.astype(bool)
         self.part_side = (
             np.zeros(n, np.int64) if inp.part_sides is None else inp.part_sides.astype(np.int64)
-        ).copy()
+        )
         self.members: list[list[int]] = [[a] for a in range(n)]
         self.history: list[tuple[int, int]] = []
         self.costs: list[float] = []

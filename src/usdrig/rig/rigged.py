@@ -116,10 +116,18 @@ def grounded_joints(rig: Rig) -> np.ndarray:
     return low <= reach
 
 
+def ground_reach(heights: np.ndarray) -> float:
+    """The height up to which a point counts as on the ground: within
+    ``MAPPING_GROUND_REACH`` of the model's height above its lowest point."""
+    from usdrig import tolerances
+
+    ground = float(heights.min())
+    return ground + tolerances.MAPPING_GROUND_REACH * (float(heights.max()) - ground)
+
+
 def _lowest(rig: Rig) -> tuple[np.ndarray, float]:
     """(K,) each joint's lowest point along the up axis, and the height that counts
     as the ground (empty when no point is used)."""
-    from usdrig import tolerances
 
     scene = rig.model.scene
     up = 2 if scene.up_axis == "Z" else 1
@@ -130,5 +138,4 @@ def _lowest(rig: Rig) -> tuple[np.ndarray, float]:
     y = scene.points[:, up]
     low = np.full(rig.n_joints, np.inf)
     np.minimum.at(low, vj[used], y[used])
-    ground = float(y[used].min())
-    return low, ground + tolerances.MAPPING_GROUND_REACH * (float(y[used].max()) - ground)
+    return low, ground_reach(y[used])

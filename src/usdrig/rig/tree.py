@@ -21,6 +21,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import breadth_first_order, minimum_spanning_tree, shortest_path
 
 from usdrig import tolerances
+from usdrig.rig.symmetry import SIDE_A, SIDE_B
 
 
 @dataclass(frozen=True)
@@ -155,13 +156,14 @@ def build_tree(
     if central is not None:
         cost = cost + np.where(central[ca] & central[cb], 0.0, wsum.max() + 1.0)
     if sides is not None:
-        one_side = (sides == 2) | (sides == 4)
+        one_side = (sides == SIDE_A) | (sides == SIDE_B)
         across = one_side[ca] & one_side[cb] & (sides[ca] != sides[cb])
         cost = cost + np.where(across, 2.0 * (wsum.max() + 1.0), 0.0)
     if cuts:
-        pair = {(min(a, b), max(a, b)) for a, b in cuts if a != b}
-        first = np.array([(int(x), int(y)) in pair for x, y in zip(ca, cb, strict=True)], bool)
-        cost = np.where(first, 0.5, cost)  # below every other edge's (at least 1)
+        ends = np.array(cuts, np.int64).reshape(-1, 2)
+        keys = np.minimum(ends[:, 0], ends[:, 1]) * n_clusters + np.maximum(ends[:, 0], ends[:, 1])
+        # below every other edge's cost (at least 1)
+        cost = np.where(np.isin(uk, keys[ends[:, 0] != ends[:, 1]]), 0.5, cost)
     mst = minimum_spanning_tree(coo_matrix((cost, (ca, cb)), shape=(n_clusters,) * 2)).tocoo()
     sym = coo_matrix(
         (np.r_[mst.data, mst.data], (np.r_[mst.row, mst.col], np.r_[mst.col, mst.row])),
