@@ -202,3 +202,19 @@ def test_inspect_says_which_limbs_the_rig_will_cut_out(shared_data: Path) -> Non
     text = run_usdrig("inspect", soldier).stdout
     (line,) = [ln for ln in text.splitlines() if ln.strip().startswith("limbs to cut")]
     assert "2 arms" in line and "2 legs" in line
+
+
+def test_every_piece_cut_out_of_a_part_hangs_from_its_rest() -> None:
+    """The tree joins each piece to the rest of its part first (build_tree's
+    cuts), however many pieces the part lost (a torso its two arms). Tried
+    with a head cut off Medieval's torso too (docs/rigging.md), the head had
+    hung from her right upper arm, whose shoulder piece her hood rests on."""
+    from usdrig.rig.build import _cut_pairs
+
+    # components 0 (the torso's rest), 1 and 2 (arms), 3 (head), 4 (a hood on
+    # the head), 5 (a part cut nowhere); clusters: the hood joined the head
+    labels = np.array([0, 1, 2, 3, 3, 4])
+    apart = np.array([0, 1, 1, 1, -1, -1])
+    assert sorted(_cut_pairs(labels, apart)) == [(0, 1), (0, 2), (0, 3)]
+    # a piece merged into its rest's cluster pairs with nothing
+    assert _cut_pairs(np.array([0, 0, 1]), np.array([0, 1, -1])) == []

@@ -106,17 +106,19 @@ def cluster_input(
 
 
 def _cut_pairs(labels: np.ndarray, cut_apart: np.ndarray | None) -> list[tuple[int, int]]:
-    """(cluster of the rest, cluster of the piece cut out) of every cut of a part
-    (codes 2g and 2g + 1 of *cut_apart*, one column per set of cuts)."""
+    """(cluster of the rest, cluster of a piece cut out) of every cut of a part
+    (codes 2g and 2g + 1 of *cut_apart*, one column per set of cuts). A part may
+    lose several pieces (a torso its two arms and its head): each cluster they
+    fell into pairs with the rest."""
     if cut_apart is None:
         return []
     out: list[tuple[int, int]] = []
     for col in cut_apart.reshape(labels.shape[0], -1).T:
         for g in np.unique(col[col >= 0] // 2).tolist():
             rest = np.unique(labels[col == 2 * g])
-            piece = np.unique(labels[col == 2 * g + 1])
-            if rest.size == 1 and piece.size == 1:
-                out.append((int(rest[0]), int(piece[0])))
+            if rest.size == 1:
+                pieces = np.unique(labels[col == 2 * g + 1]).tolist()
+                out += [(int(rest[0]), int(p)) for p in pieces if p != rest[0]]
     return out
 
 
