@@ -19,9 +19,13 @@ import subprocess
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
+
+if TYPE_CHECKING:
+    from pxr import Usd
 
 ROOT = Path(__file__).resolve().parent.parent
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
@@ -273,3 +277,27 @@ Frame Time: 0.04
 1 91 2 10 20 30 0 45 0
 2 92 4 20 40 60 90 0 0
 """
+
+
+def skinned_world(stage: Usd.Stage, time: Usd.TimeCode) -> dict[str, np.ndarray]:
+    """World-space skinned points of every skinned Mesh, computed by UsdSkel."""
+    from pxr import Usd, UsdGeom, UsdSkel, Vt
+
+    cache = UsdSkel.Cache()
+    xforms = UsdGeom.XformCache(time)
+    out = {}
+    for root_prim in stage.Traverse():
+        if not root_prim.IsA(UsdSkel.Root):
+            continue
+        root = UsdSkel.Root(root_prim)
+        cache.Populate(root, Usd.PrimDefaultPredicate)
+        for binding in cache.ComputeSkelBindings(root, Usd.PrimDefaultPredicate):
+            skel = binding.GetSkeleton()
+            xf = cache.GetSkelQuery(skel).ComputeSkinningTransforms(time)
+            skel_world = np.array(xforms.GetLocalToWorldTransform(skel.GetPrim()))
+            for q in binding.GetSkinningTargets():
+                pts = Vt.Vec3fArray(UsdGeom.Mesh(q.GetPrim()).GetPointsAttr().Get())
+                assert q.ComputeSkinnedPoints(xf, pts, time)
+                p = np.asarray(pts, np.float64)
+                out[str(q.GetPrim().GetPath())] = p @ skel_world[:3, :3] + skel_world[3, :3]
+    return out

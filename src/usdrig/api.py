@@ -64,6 +64,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
 
+import numpy as np
 from pxr import Usd
 
 from usdrig import hooks as _hooks
@@ -77,6 +78,7 @@ from usdrig.io import ReadOptions, load_motion, load_scene
 from usdrig.io.usd import USD_EXTENSIONS, read_usd
 from usdrig.io.usd_open import trapped_diagnostics
 from usdrig.motion.animate import Animated, animate
+from usdrig.motion.animation import with_still_joint
 from usdrig.motion.mapping import JointMapping
 from usdrig.motion.mapping_file import mapping_to_json
 from usdrig.motion.retarget import JOINT_LIMIT_MODES, ROOT_MOTION_MODES
@@ -85,8 +87,11 @@ from usdrig.preview import PreviewResult, preview_model
 from usdrig.preview import preview_stage as preview
 from usdrig.rig.build import RigOptions, RigResult, rig_model
 from usdrig.rig.components import MODES, split
+from usdrig.rig.ground import attach as attach_ground
+from usdrig.rig.ground import find_ground, without
 from usdrig.rig.limbs import describe_limbs
 from usdrig.rig.rigged import Rig
+from usdrig.rig.sampling import sample_components
 from usdrig.usd.rig_stage import rig_to_stage, scene_texture_files
 from usdrig.usd.stage import (
     GLTF_EXTENSIONS,
@@ -125,6 +130,9 @@ class Options:
     # glTF, -Y for a Z-up USD stage, unless the model's mirror plane says it
     # faces along its other horizontal axis) or a signed axis ("+X", "-Z", ...).
     facing: str = "auto"
+    # A floor the model stands on (a display plate, a pedestal) is left out of
+    # the rig and held still (usdrig.rig.ground); False rigs it as a part.
+    ground: bool = True
     rig: RigOptions = field(default_factory=RigOptions)  # everything else of the method
     # Where the readers may go (glTF URIs, USD layers) and how big inputs may be.
     read: ReadOptions = field(default_factory=ReadOptions)
@@ -314,9 +322,15 @@ def rig(
         f"{components.n_components} components ({opts.components})"
     )
 
-    # 2. Rig.
+    # 2. Rig. A floor the model stands on (usdrig.rig.ground) is left out of
+    # the rig and bound, once the rig is made, to a joint that holds it still.
+    ground = find_ground(components) if opts.ground else None
+    if ground is not None:
+        names = components.component_source
+        plates = ", ".join(sorted({names[c] for c in ground.components.tolist()}))
+        say(f"ground: {plates} is the floor the model stands on; it stays still")
     rig_opts = opts.rig_options()
-    details = rig_model(components, rig_opts)
+    details = rig_model(components if ground is None else without(ground), rig_opts)
     timings.update(details.timings)
     rigged = details.rig
     limbs = rigged.info.get("limbs") or []
@@ -360,6 +374,22 @@ def rig(
         # that hooks, the stage and the Result all see the joints that are written.
         rigged = animated.rig
         details = replace(details, rig=rigged)
+    animation = animated.retargeted.animation if animated is not None else None
+    if ground is not None:
+        rigged = attach_ground(rigged, ground)
+        if animation is not None:
+            root = int(np.flatnonzero(rigged.joint_parents < 0)[0])
+            animation = with_still_joint(animation, root, rigged.joint_positions[-1])
+        details = replace(
+            details,
+            rig=rigged,
+            samples=sample_components(
+                rigged.model,
+                budget=rig_opts.sample_budget,
+                min_per_component=rig_opts.min_samples,
+                seed=rig_opts.seed,
+            ),
+        )
     if hooks:
         warnings.extend(_hooks.run(_hooks.POST_RIG, details, context, timings))
 
@@ -377,7 +407,7 @@ def rig(
         stage = rig_to_stage(
             rigged,
             root_name=opts.root_name,
-            animation=animated.retargeted.animation if animated is not None else None,
+            animation=animation,
             source_motion=motion,
             texture_folder=folder,
         )

@@ -223,6 +223,16 @@ def _add_epsilon(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_ground(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--ground",
+        choices=("floor", "part"),
+        default="floor",
+        help="floor: a plate the model stands on (flat, beneath it, under all its feet) "
+        "is left out of the rig and held still (default); part: it is rigged as a part",
+    )
+
+
 def _parser_rig(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "rig",
@@ -244,6 +254,7 @@ def _parser_rig(sub: argparse._SubParsersAction) -> None:
     )
     _add_components(p)
     _add_epsilon(p)
+    _add_ground(p)
     p.add_argument(
         "--as-layer",
         action="store_true",
@@ -500,6 +511,7 @@ def _parser_batch(sub: argparse._SubParsersAction) -> None:
     )
     _add_components(p)
     _add_epsilon(p)
+    _add_ground(p)
     _add_motion_options(p)
     p.add_argument(
         "--quiet", action="store_true", help="no progress output (the report is still written)"
@@ -580,7 +592,12 @@ def cmd_rig(args: argparse.Namespace) -> int:
     res = rig(
         args.model,
         output=args.out,
-        options=Options(components=args.components, epsilon=args.epsilon, read=_read_options(args)),
+        options=Options(
+            components=args.components,
+            epsilon=args.epsilon,
+            ground=args.ground == "floor",
+            read=_read_options(args),
+        ),
         as_layer=args.as_layer,
         progress=con.progress,
     )
@@ -746,6 +763,7 @@ def main_job_parser() -> argparse.ArgumentParser:
     )
     _add_components(p)
     _add_epsilon(p)
+    _add_ground(p)
     p.add_argument(
         "--mapping",
         metavar="MAP.json",
@@ -821,6 +839,7 @@ def run_main_job(args: argparse.Namespace, con: Console) -> int:
         options=Options(
             components=args.components,
             epsilon=args.epsilon,
+            ground=args.ground == "floor",
             motion_up_axis=args.motion_up_axis,
             root_motion=args.root_motion,
             joint_limits=args.joint_limits,
@@ -915,6 +934,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
         options=Options(
             components=args.components,
             epsilon=args.epsilon,
+            ground=args.ground == "floor",
             motion_up_axis=args.motion_up_axis,
             root_motion=args.root_motion,
             joint_limits=args.joint_limits,

@@ -10,6 +10,7 @@ import pytest
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
 from scipy.spatial.transform import Rotation
 
+from conftest import skinned_world
 from usdrig import api
 from usdrig.checks.validate import Finding, validate_stage
 from usdrig.errors import InputError, OutputError, UsdInputError
@@ -108,28 +109,6 @@ def bound_meshes(stage: Usd.Stage) -> dict[str, Usd.Prim]:
         for p in stage.Traverse()
         if p.IsA(UsdGeom.Mesh) and p.HasAPI(UsdSkel.BindingAPI)
     }
-
-
-def skinned_world(stage: Usd.Stage, time: Usd.TimeCode) -> dict[str, np.ndarray]:
-    """World-space skinned points of every skinned Mesh, computed by UsdSkel."""
-    cache = UsdSkel.Cache()
-    xforms = UsdGeom.XformCache(time)
-    out = {}
-    for root_prim in stage.Traverse():
-        if not root_prim.IsA(UsdSkel.Root):
-            continue
-        root = UsdSkel.Root(root_prim)
-        cache.Populate(root, Usd.PrimDefaultPredicate)
-        for binding in cache.ComputeSkelBindings(root, Usd.PrimDefaultPredicate):
-            skel = binding.GetSkeleton()
-            xf = cache.GetSkelQuery(skel).ComputeSkinningTransforms(time)
-            skel_world = np.array(xforms.GetLocalToWorldTransform(skel.GetPrim()))
-            for q in binding.GetSkinningTargets():
-                pts = Vt.Vec3fArray(UsdGeom.Mesh(q.GetPrim()).GetPointsAttr().Get())
-                assert q.ComputeSkinnedPoints(xf, pts, time)
-                p = np.asarray(pts, np.float64)
-                out[str(q.GetPrim().GetPath())] = p @ skel_world[:3, :3] + skel_world[3, :3]
-    return out
 
 
 def authored_world(stage: Usd.Stage, path: str) -> np.ndarray:

@@ -6,7 +6,7 @@ writes it as a UsdSkel SkelAnimation.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -59,3 +59,27 @@ class RigAnimation:
     @property
     def n_joints(self) -> int:
         return int(self.translations.shape[1])
+
+
+def with_still_joint(animation: RigAnimation, parent: int, pivot: np.ndarray) -> RigAnimation:
+    """*animation* with one more joint, a child of the root *parent*, whose
+    world transform at every frame is its rest pose: the translation to
+    *pivot* (model space). Its local transform undoes the root's (a root's
+    local transform is its world transform): rotation R^-1, scale 1/s,
+    translation R^-1 (pivot - t) / s, for the root's translation t, rotation R
+    and uniform scale s (a rigid rig's scales are 1). The floor under a model
+    (:mod:`usdrig.rig.ground`) is bound to such a joint."""
+    from scipy.spatial.transform import Rotation
+
+    t = animation.translations[:, parent]
+    r = Rotation.from_quat(animation.rotations[:, parent])
+    s = animation.scales[:, parent]
+    inv = r.inv()
+    local_t = inv.apply(np.asarray(pivot, np.float64)[None] - t) / s
+    trans = np.concatenate([animation.translations, local_t[:, None]], axis=1)
+    rots = np.concatenate([animation.rotations, inv.as_quat()[:, None]], axis=1)
+    scales = np.concatenate([animation.scales, (1.0 / s)[:, None]], axis=1)
+    sources = (*animation.source_joints, "") if animation.source_joints else ()
+    return replace(
+        animation, translations=trans, rotations=rots, scales=scales, source_joints=sources
+    )

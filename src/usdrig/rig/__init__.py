@@ -20,6 +20,7 @@ if TYPE_CHECKING:
     from usdrig.rig.build import RigOptions, RigResult, rig_model
     from usdrig.rig.components import MODES, Model, split
     from usdrig.rig.contact import ContactGraph, contact_graph
+    from usdrig.rig.ground import Ground, attach, find_ground, without
     from usdrig.rig.limbs import LimbSplit, find_limbs, split_limbs
     from usdrig.rig.rigged import Rig, rest_translations
     from usdrig.rig.sampling import Samples, sample_components
@@ -34,6 +35,10 @@ __all__, __getattr__, __dir__ = lazy_exports(
         "sample_components": "usdrig.rig.sampling",
         "ContactGraph": "usdrig.rig.contact",
         "contact_graph": "usdrig.rig.contact",
+        "Ground": "usdrig.rig.ground",
+        "find_ground": "usdrig.rig.ground",
+        "without": "usdrig.rig.ground",
+        "attach": "usdrig.rig.ground",
         "LimbSplit": "usdrig.rig.limbs",
         "split_limbs": "usdrig.rig.limbs",
         "find_limbs": "usdrig.rig.limbs",

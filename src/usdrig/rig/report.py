@@ -10,6 +10,7 @@ from usdrig.core.facing import model_facing
 from usdrig.io import load_scene
 from usdrig.io.options import DEFAULT_READ, ReadOptions
 from usdrig.rig.components import split
+from usdrig.rig.ground import find_ground
 from usdrig.rig.limbs import describe_limbs, find_limbs
 from usdrig.rig.sampling import sample_components
 from usdrig.rig.symmetry import mirror_plane_scores
@@ -75,6 +76,15 @@ def inspect_model(
         if found is not None:
             sources = model.component_source
             rep["limbs"] = [{"part": sources[c], "limb": kind} for c, kind, _k in found.limbs]
+    # The floor the model stands on, which the rig leaves out and holds still
+    # (usdrig.rig.ground).
+    found_ground = find_ground(model) if model.n_components else None
+    sources = model.component_source
+    rep["ground"] = (
+        []
+        if found_ground is None
+        else sorted({sources[c] for c in found_ground.components.tolist()})
+    )
     if graph:
         from usdrig.rig.contact import contact_graph, graph_report
 
@@ -106,6 +116,10 @@ def format_report(rep: dict) -> str:
     if rep.get("limbs"):
         said = describe_limbs((x["part"], x["limb"]) for x in rep["limbs"])
         lines.append(f"  limbs to cut    {said}")
+    if rep.get("ground"):
+        lines.append(
+            f"  ground          {', '.join(rep['ground'])} (left out of the rig, held still)"
+        )
     width = max([15, *map(len, rep["file_contents"])])
     for k, v in rep["file_contents"].items():
         lines.append(f"  {k:<{width}} {v}")
