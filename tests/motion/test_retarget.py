@@ -9,7 +9,7 @@ import pytest
 
 from conftest import rigeval
 from usdrig import demo
-from usdrig.api import rig
+from usdrig.api import Options, rig
 from usdrig.io import load_motion, load_scene
 from usdrig.motion.animate import animate, low_resolution_tree
 from usdrig.motion.frame import joint_side, motion_frame, reference_positions
@@ -140,6 +140,59 @@ def test_feet_stay_on_the_ground(robot, mode: str) -> None:
     clip_low = clip[..., 1].min(axis=1)
     target = rf.ground + an.retargeted.scale * (clip_low - np.percentile(clip_low, 5))
     np.testing.assert_allclose(lowest, target, atol=0.005 * rf.height)
+
+
+def _lowest(an, joints=None) -> np.ndarray:
+    """(F,) the posed model's lowest vertex (of *joints*' parts, or all), canonical."""
+    rig, rf = an.rig, an.rig_frame
+    vj = rig.vertex_joint
+    keep = vj >= 0 if joints is None else np.isin(vj, joints)
+    pts = rig.model.scene.points[keep] @ rf.to_canonical.T
+    j = vj[keep]
+    r, p = an.retargeted.world_rotations, an.retargeted.world_positions
+    return np.array(
+        [
+            (np.einsum("nij,nj->ni", r[f, j], pts - rf.pivots[j]) + p[f, j])[:, 1].min()
+            for f in range(0, r.shape[0], 8)
+        ]
+    )
+
+
+@pytest.mark.parametrize(
+    ("pack", "model", "legs"),
+    [
+        ("kaykit-adventurers", "Knight.glb", True),
+        ("quaternius-cyberpunk", "Enemy_Flying_Gun.glb", False),
+    ],
+)
+def test_a_model_on_legs_stands_on_its_feet_not_on_its_sword(
+    shared_data, pack: str, model: str, legs: bool
+) -> None:
+    """The Knight's two-handed sword, lowered by the walk's hanging arms, reaches
+    below its feet: the feet are what it stands on (they had floated a median
+    44 % of its height above the floor, the sword's tip on it). The flying
+    robot has no legs: every part stays above the floor."""
+    an = rig(
+        shared_data / "meshes" / pack / model,
+        shared_data / "motion" / "clips" / "cmu_12_01_walk.bvh",
+        options=Options(root_motion="in-place"),
+        validate=False,
+    ).animated
+    rf = an.rig_frame
+    grounded = [
+        t
+        for t, pts in enumerate(rf.support)
+        if pts.shape[0] and pts[:, 1].min() <= rf.ground + 0.05 * rf.height
+    ]
+    feet = (_lowest(an, grounded) - rf.ground) / rf.height
+    every = (_lowest(an) - rf.ground) / rf.height
+    if legs:
+        # the walk's feet lift a few per cent; the sword passes below the floor
+        assert np.median(feet) < 0.03 and feet.min() > -0.015
+        assert every.min() < -0.2
+    else:
+        # (the correction reads 26 support points a part: within 1.5 %)
+        assert every.min() > -0.015 and np.median(every) < 0.03
 
 
 def test_low_resolution_tree_is_a_quotient(robot) -> None:

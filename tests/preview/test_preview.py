@@ -354,3 +354,19 @@ def test_images_are_readable_by_everyone(tmp_path: Path) -> None:
     out = tmp_path / "box.png"
     assert main(["preview", str(path), str(out), "--size", "32", "--quiet"]) == 0
     assert out.stat().st_mode & 0o777 == 0o644
+
+
+def test_the_floor_is_where_the_model_stands_at_rest(tmp_path: Path) -> None:
+    """A frame that lowers a part below the rest pose's lowest point shows it
+    below the floor line, not a floor moved down to it (the Knight's sword,
+    lowered by the walk's arms past its feet, had drawn the floor under the
+    sword and the Knight floating above it)."""
+    down = Gf.Vec3f(0.0, -0.5, 0.0)
+    path = skinned_stage(
+        tmp_path / "sink.usda",
+        BOX_CORNERS,
+        BOX_FACES,
+        animate={0.0: (Gf.Vec3f(0.0), Gf.Quatf(1)), 1.0: (down, Gf.Quatf(1))},
+    )
+    res = preview_stage(path, frames=2, views="front", size=64)
+    assert res.framing.floor == pytest.approx(0.0, abs=1e-6)

@@ -314,11 +314,28 @@ def _ground_correction(
     ends: np.ndarray,
     scale: float,
 ) -> np.ndarray:
-    """(F,) vertical shift putting the posed model's lowest point where the clip's is."""
+    """(F,) vertical shift putting the posed model's lowest point where the clip's is.
+
+    On a model that stands on legs (a joint off the mirror plane whose parts
+    reach the ground at rest, within ``MAPPING_GROUND_REACH`` of the height
+    of its lowest point, as the mapping's legs), the lowest point is that of
+    the joints that reach the ground: what it stands on. A sword or an axe
+    that the clip's hanging arms bring lower than the feet is not: counted,
+    the KayKit Knight's two-handed sword had held its feet a median 44 % of
+    its height above the floor all through the walk, the Barbarian's 32 %.
+    A model without legs (the flying robot, whose body is its lowest part at
+    rest) keeps every part above the floor."""
     f = w_pos.shape[1]
     lowest = np.full(f, np.inf)
+    reach = rf.ground + tolerances.MAPPING_GROUND_REACH * rf.height
+    margin = tolerances.MAPPING_SIDE_MARGIN * rf.height
+    grounded = [pts.shape[0] > 0 and float(pts[:, 1].min()) <= reach for pts in rf.support]
+    legs = any(
+        g and abs(float(rf.centroids[t, 0] - rf.centre[0])) > margin for t, g in enumerate(grounded)
+    )
+    standing = grounded if legs else [pts.shape[0] > 0 for pts in rf.support]
     for t, pts in enumerate(rf.support):
-        if pts.shape[0] == 0:
+        if not standing[t]:
             continue
         rel = (pts - rf.pivots[t]).T  # (3, n)
         y = w_rot[t][:, 1, :] @ rel + w_pos[t][:, 1:2]  # (F, n)

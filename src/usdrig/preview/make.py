@@ -149,7 +149,7 @@ def preview_stage(
     say(f"posing {len(shown)} frame{'s' if len(shown) != 1 else ''} of {source}")
     posed = pose_stage(st, shown, color=color, skeleton=skeleton, facing=facing)
     say(f"drawing {posed.triangles} triangles x {len(shown)} frames x {len(view_list)} views")
-    fr = framing(posed.frames, view_list, width, height)
+    fr = framing(posed.frames, view_list, width, height, posed.rest_floor)
     names = tuple(v.name for v in view_list)
     written: list[Path] = []
     if sequence is None:

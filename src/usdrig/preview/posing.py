@@ -69,6 +69,9 @@ class PosedStage:
     meshes: int
     triangles: int
     joints: int
+    # The lowest point of the meshes as authored (a skinned Mesh's points are its
+    # bind pose), view frame: the ground the model stands on at rest.
+    rest_floor: float | None = None
 
 
 def stage_times(
@@ -267,4 +270,20 @@ def pose_stage(
         label = "rest" if t is None else f"t={t:g}"
         frames.append(Frame(label, np.concatenate(tris), np.concatenate(cols), segments, markers))
     n_joints = sum(s.parents.size for s in skels)
-    return PosedStage(frames, list(times), len(meshes), int(frames[0].triangles.shape[0]), n_joints)
+    xf_rest = UsdGeom.XformCache(Usd.TimeCode.Default())
+    rest = [
+        _rows(
+            UsdGeom.Mesh(m.prim).GetPointsAttr().Get(Usd.TimeCode.Default()),
+            np.array(
+                xf_rest.GetLocalToWorldTransform(
+                    skels[m.skeleton].prim if m.skinning is not None else m.prim
+                )
+            ),
+        )
+        @ up.T
+        for m in meshes
+    ]
+    floor = float(min(r[:, 1].min() for r in rest if r.size)) if any(r.size for r in rest) else None
+    return PosedStage(
+        frames, list(times), len(meshes), int(frames[0].triangles.shape[0]), n_joints, floor
+    )

@@ -6,9 +6,11 @@ an orthographic view through one camera of :data:`VIEWS`, all cells at one
 scale (pixels per scene unit) so that size and travel read true, each view
 centred on what its frames cover. Triangles are shaded by Lambert's law from a
 light fixed to the camera (upper left, in front), two-sided, with an ambient
-term so that faces turned away stay readable. The floor (the lowest point of
-all frames) is drawn under the geometry as the outline of the ground the
-frames cover: a line in the front and side views.
+term so that faces turned away stay readable. The floor (the model's lowest
+point at rest, where it stands; without one, the lowest point of all frames)
+is drawn as the outline of the ground the frames cover: a line in the front
+and side views. A part a pose takes below it (a sword the clip's hanging
+arms lower past the feet) shows below the line.
 """
 
 from __future__ import annotations
@@ -181,15 +183,25 @@ def _all_points(frames: list[Frame]) -> np.ndarray:
     return np.concatenate(pts) if pts else np.zeros((0, 3))
 
 
-def framing(frames: list[Frame], views: tuple[View, ...], width: int, height: int) -> Framing:
-    """One scale for every cell (the largest at which every view of every frame fits)."""
+def framing(
+    frames: list[Frame],
+    views: tuple[View, ...],
+    width: int,
+    height: int,
+    floor: float | None = None,
+) -> Framing:
+    """One scale for every cell (the largest at which every view of every frame fits).
+
+    *floor*: the height of the ground drawn under the frames (the model's
+    lowest point at rest); None: the lowest point of all frames."""
     pts = _all_points(frames)
     if pts.shape[0] == 0:
         raise InputError("nothing to draw: no triangles", hint="give a stage with Mesh prims")
     label_h = _label_scale(width) * (GLYPH_HEIGHT + 3)
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     pad = 0.05 * float(np.linalg.norm(hi - lo) or 1.0)
-    floor = float(min(f.triangles[..., 1].min() for f in frames if f.triangles.size))
+    if floor is None:
+        floor = float(min(f.triangles[..., 1].min() for f in frames if f.triangles.size))
     x0, x1, z0, z1 = lo[0] - pad, hi[0] + pad, lo[2] - pad, hi[2] + pad
     footprint = np.array([[x0, floor, z0], [x1, floor, z0], [x1, floor, z1], [x0, floor, z1]])
     avail_w = width * (1 - 2 * _MARGIN)
