@@ -65,16 +65,27 @@ class Ground:
         self.dropped = np.flatnonzero(drop)
 
 
-def _component_boxes(model: Model) -> tuple[np.ndarray, np.ndarray]:
-    """(C, 3) min and max corner of each component's triangles."""
+def _component_points(model: Model) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(C, 3) min and max corner of each component's triangles, and the points
+    they use with their component ((N, 3), (N,), sorted by component)."""
     scene = model.scene
     c = model.n_components
-    corners = scene.points[scene.triangles]  # (T, 3, 3)
+    # each used point with the component of a triangle using it; a point two
+    # components share (prims that share vertices) counts for each
+    vert = scene.triangles.ravel()
+    comp = np.repeat(model.tri_component, 3)
+    key = np.unique(comp.astype(np.int64) * scene.points.shape[0] + vert)
+    comp, vert = np.divmod(key, scene.points.shape[0])
+    pts = scene.points[vert]
     lo = np.full((c, 3), np.inf)
     hi = np.full((c, 3), -np.inf)
-    np.minimum.at(lo, model.tri_component, corners.min(axis=1))
-    np.maximum.at(hi, model.tri_component, corners.max(axis=1))
-    return lo, hi
+    if comp.size:
+        starts = np.searchsorted(comp, np.arange(c))
+        has = np.zeros(c, bool)
+        has[comp] = True
+        lo[has] = np.minimum.reduceat(pts, starts[has], axis=0)
+        hi[has] = np.maximum.reduceat(pts, starts[has], axis=0)
+    return lo, hi, pts, comp
 
 
 def find_ground(model: Model) -> Ground | None:
@@ -85,15 +96,17 @@ def find_ground(model: Model) -> Ground | None:
     scene = model.scene
     up = 2 if scene.up_axis == "Z" else 1
     horiz = [a for a in range(3) if a != up]
-    lo, hi = _component_boxes(model)
+    lo, hi, pts, pts_comp = _component_points(model)
     ground: list[int] = []
     while True:
         rest = np.setdiff1d(np.arange(c), ground)
         if rest.shape[0] < 3:
             break
         found = None
-        # the lowest candidate first (ties to the lower id)
-        for k in sorted(rest.tolist(), key=lambda k: (lo[k, up], k)):
+        # beneath the rest: only a part whose bottom is the lowest can be
+        # (anything else has another part below it); ties in id order
+        bottom = float(lo[rest, up].min())
+        for k in rest[lo[rest, up] <= bottom].tolist():
             others = rest[rest != k]
             floor = float(lo[others, up].min())
             height = float(hi[others, up].max()) - floor
@@ -106,7 +119,7 @@ def find_ground(model: Model) -> Ground | None:
                 continue
             if lo[k, up] > floor or hi[k, up] > floor + reach:
                 continue
-            low = _points_near(model, others, up, floor + reach)
+            low = _points_near(pts, pts_comp, c, others, up, floor + reach)
             if low.shape[0] == 0:
                 continue
             if np.all(low[:, horiz].min(axis=0) >= lo[k, horiz]) and np.all(
@@ -122,12 +135,14 @@ def find_ground(model: Model) -> Ground | None:
     return Ground(model, np.array(sorted(ground), np.int64))
 
 
-def _points_near(model: Model, comps: np.ndarray, up: int, level: float) -> np.ndarray:
-    """The corners of *comps*' triangles at or below *level* along *up*."""
-    scene = model.scene
-    tris = np.flatnonzero(np.isin(model.tri_component, comps))
-    corners = scene.points[scene.triangles[tris]].reshape(-1, 3)
-    return corners[corners[:, up] <= level]
+def _points_near(
+    pts: np.ndarray, pts_comp: np.ndarray, c: int, comps: np.ndarray, up: int, level: float
+) -> np.ndarray:
+    """The points of *comps* (of *pts*, each of component *pts_comp*) at or below
+    *level* along *up*."""
+    member = np.zeros(c, bool)
+    member[comps] = True
+    return pts[member[pts_comp] & (pts[:, up] <= level)]
 
 
 def without(ground: Ground) -> Model:
