@@ -116,3 +116,20 @@ def test_the_command_line_can_rig_the_floor_as_a_part(tmp_path: Path, demo) -> N
         (skel,) = [UsdSkel.Skeleton(p) for p in stage.Traverse() if p.IsA(UsdSkel.Skeleton)]
         joints = [str(j).rsplit("/", 1)[-1] for j in skel.GetJointsAttr().Get()]
         assert ("ground" in joints) == held
+
+
+def test_the_mapping_file_of_a_plated_model_reads_back(tmp_path: Path, demo) -> None:
+    """The mapping file names the character's joints only (the floor's joint
+    is the writer's), and passed back it gives the same mapping and stage."""
+    _robot, walk, plated = demo
+    first = api.rig(plated, walk, output=tmp_path / "a.usda", mapping_output=tmp_path / "map.json")
+    joints = json.loads((tmp_path / "map.json").read_text())["joints"]
+    assert "ground" not in joints and len(joints) == first.rig.n_joints - 1
+    again = api.rig(plated, walk, output=tmp_path / "b.usda", mapping=tmp_path / "map.json")
+    assert again.mapping.source.tolist() == first.mapping.source.tolist()
+    a = (tmp_path / "a.usda").read_text().split("\n")
+    b = (tmp_path / "b.usda").read_text().split("\n")
+    # the same animation; only the provenance (the mapping file named) may differ
+    assert [x for x in a if "mapping" not in x.lower()] == [
+        x for x in b if "mapping" not in x.lower()
+    ]
