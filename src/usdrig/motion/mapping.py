@@ -362,11 +362,14 @@ def map_skeletons(
 
     def no_limb(i: int) -> bool:
         first = int(r_limb[int(r_br[i][-1])])
-        return (
+        if first < 0:
+            return False
+        ball = (
             rig.elongation is not None
-            and first >= 0
             and rig.elongation[first] < tolerances.MAPPING_LIMB_ELONGATION
         )
+        inside = rig.reach is not None and rig.reach[first] < tolerances.MAPPING_SIDE_MARGIN
+        return ball or inside
 
     def walks_to_ground(i: int) -> bool:
         return _walks(rig, motion, int(r_br[i][-1]), int(m_br[best[i][1]][-1]), r_side, m_side)

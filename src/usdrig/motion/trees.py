@@ -40,6 +40,7 @@ __all__ = [
     "rig_grounded",
     "rig_sides",
     "subtree_elongation",
+    "subtree_reach",
     "rig_map_tree",
 ]
 
@@ -67,6 +68,10 @@ class MapTree:
     # (N,) bool rig: the node is a forearm the rig cut at the elbow
     # (usdrig.rig.elbows). None: no such cut (a clip).
     elbows: np.ndarray | None = None
+    # (N,) rig: how far the geometry of each node's subtree reaches outside the
+    # bounding box of its parent's own geometry, in heights (0 for the root).
+    # None: unknown (a clip).
+    reach: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.names)
@@ -272,7 +277,37 @@ def rig_map_tree(rig: Rig, frame: RigFrame, root_on_plane: bool = True) -> MapTr
         sides=sides,
         elongation=subtree_elongation(rig.joint_parents, frame.support),
         elbows=_elbow_joints(rig),
+        reach=subtree_reach(rig.joint_parents, frame.support, frame.height),
     )
+
+
+def subtree_reach(
+    parents: np.ndarray, support: tuple[np.ndarray, ...], height: float
+) -> np.ndarray:
+    """(K,) how far each joint's subtree reaches outside its parent's own box.
+
+    The largest distance of the subtree's support points from the axis-aligned
+    bounding box of the parent joint's own support points, over *height*: a
+    limb leaves its trunk (an arm beside a torso, a leg below the hips); a
+    plate lying on the body stays within it."""
+    k = parents.shape[0]
+    out = np.zeros(k)
+    if len(support) != k or height <= 0:
+        return out
+    members: list[list[np.ndarray]] = [[support[j]] for j in range(k)]
+    for j in range(k - 1, 0, -1):
+        members[int(parents[j])].extend(members[j])
+    for j in range(k):
+        p = int(parents[j])
+        own = support[p] if p >= 0 else np.zeros((0, 3))
+        pts = np.concatenate(members[j]) if members[j] else np.zeros((0, 3))
+        if p < 0 or own.shape[0] == 0 or pts.shape[0] == 0:
+            out[j] = np.inf if p >= 0 else 0.0
+            continue
+        lo, hi = own.min(axis=0), own.max(axis=0)
+        gap = np.maximum(lo - pts, 0.0) + np.maximum(pts - hi, 0.0)
+        out[j] = float(np.linalg.norm(gap, axis=1).max()) / height
+    return out
 
 
 def _elbow_joints(rig: Rig) -> np.ndarray | None:
