@@ -64,7 +64,6 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
 
-import numpy as np
 from pxr import Usd
 
 from usdrig import hooks as _hooks
@@ -378,7 +377,8 @@ def rig(
     if ground is not None:
         rigged = attach_ground(rigged, ground)
         if animation is not None:
-            root = int(np.flatnonzero(rigged.joint_parents < 0)[0])
+            # the floor's joint is the last, a child of the root
+            root = int(rigged.joint_parents[-1])
             animation = with_still_joint(animation, root, rigged.joint_positions[-1])
         details = replace(
             details,

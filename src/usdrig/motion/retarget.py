@@ -61,7 +61,7 @@ from usdrig.motion.animation import RigAnimation
 from usdrig.motion.frame import MotionFrame, joint_side
 from usdrig.motion.kinematics import world_joint_major
 from usdrig.motion.mapping import JointMapping, children_lists
-from usdrig.motion.trees import RigFrame, reference_pose
+from usdrig.motion.trees import RigFrame, reference_pose, rig_grounded
 from usdrig.rig.attachment import limit_rotations
 from usdrig.rig.rigged import Rig, rest_translations
 
@@ -327,12 +327,11 @@ def _ground_correction(
     rest) keeps every part above the floor."""
     f = w_pos.shape[1]
     lowest = np.full(f, np.inf)
-    reach = rf.ground + tolerances.MAPPING_GROUND_REACH * rf.height
+    grounded = rig_grounded(rf)
+    # a leg: a grounded joint whose parts' centroid is off the mirror plane
     margin = tolerances.MAPPING_SIDE_MARGIN * rf.height
-    grounded = [pts.shape[0] > 0 and float(pts[:, 1].min()) <= reach for pts in rf.support]
-    legs = any(
-        g and abs(float(rf.centroids[t, 0] - rf.centre[0])) > margin for t, g in enumerate(grounded)
-    )
+    off_plane = np.abs(rf.centroids[:, 0] - rf.centre[0]) > margin
+    legs = bool((grounded & off_plane).any())
     standing = grounded if legs else [pts.shape[0] > 0 for pts in rf.support]
     for t, pts in enumerate(rf.support):
         if not standing[t]:

@@ -281,6 +281,15 @@ def rig_map_tree(rig: Rig, frame: RigFrame, root_on_plane: bool = True) -> MapTr
     )
 
 
+def _subtree_support(parents: np.ndarray, support: tuple[np.ndarray, ...]) -> list[np.ndarray]:
+    """(K,) the support points of each joint's subtree (parents first: a joint's
+    children are gathered before it is)."""
+    members: list[list[np.ndarray]] = [[support[j]] for j in range(parents.shape[0])]
+    for j in range(parents.shape[0] - 1, 0, -1):
+        members[int(parents[j])].extend(members[j])
+    return [np.concatenate(m) if m else np.zeros((0, 3)) for m in members]
+
+
 def subtree_reach(
     parents: np.ndarray, support: tuple[np.ndarray, ...], height: float
 ) -> np.ndarray:
@@ -294,13 +303,9 @@ def subtree_reach(
     out = np.zeros(k)
     if len(support) != k or height <= 0:
         return out
-    members: list[list[np.ndarray]] = [[support[j]] for j in range(k)]
-    for j in range(k - 1, 0, -1):
-        members[int(parents[j])].extend(members[j])
-    for j in range(k):
+    for j, pts in enumerate(_subtree_support(parents, support)):
         p = int(parents[j])
         own = support[p] if p >= 0 else np.zeros((0, 3))
-        pts = np.concatenate(members[j]) if members[j] else np.zeros((0, 3))
         if p < 0 or own.shape[0] == 0 or pts.shape[0] == 0:
             out[j] = np.inf if p >= 0 else 0.0
             continue
@@ -332,11 +337,7 @@ def subtree_elongation(parents: np.ndarray, support: tuple[np.ndarray, ...]) -> 
     out = np.ones(k)
     if len(support) != k:
         return out
-    members: list[list[np.ndarray]] = [[support[j]] for j in range(k)]
-    for j in range(k - 1, 0, -1):  # parents first: children are gathered before
-        members[int(parents[j])].extend(members[j])
-    for j in range(k):
-        pts = np.concatenate(members[j]) if members[j] else np.zeros((0, 3))
+    for j, pts in enumerate(_subtree_support(parents, support)):
         if pts.shape[0] < 4:
             continue
         c = pts - pts.mean(axis=0)
