@@ -502,3 +502,29 @@ def test_clusters_of_a_mirrored_graph_mirror_whatever_the_noise() -> None:
         assert np.array_equal(same, same[np.ix_(twin, twin)]), trial
         checked += int((~same).sum() > 0 and same.sum() > len(labels))
     assert checked > 100  # most graphs both merge and keep apart
+
+
+def test_a_graze_on_one_side_makes_no_satellite_of_a_shoulder() -> None:
+    """A big head over a T-posed toy: each shoulder ball touches the torso,
+    the head and its upper arm. On one side the sampling also finds the upper
+    arm grazing the head, which made that ball a satellite of the head (every
+    neighbour touching the head) and left its twin a joint of its own. With
+    the mirror twins given, a contact whose mirror image is missing is not
+    read, and the two shoulders stay alike."""
+    from dataclasses import replace
+
+    # 0 torso, 1 head (centre); 2 left ball, 3 right ball; 4 left upper arm,
+    # 5 right upper arm (grazing the head: edge 1-5, no edge 1-4)
+    centres = [[0, 0, 0], [0, 2, 0], [1, 0.8, 0], [-1, 0.8, 0], [2, 0.8, 0], [-2, 0.8, 0]]
+    edges = [[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 4], [3, 5], [1, 5]]
+    inp = replace(make_input(centres, edges), areas=np.array([8.0, 20, 0.8, 0.8, 1.4, 1.4]))
+    sides = np.array([1, 1, 4, 2, 4, 2])
+    twins = np.array([0, 1, 3, 2, 5, 4])
+    crit = Criteria(branch="", cycle=False, satellite=0.1)
+    lopsided = collapse(inp, crit, sides=sides).labels.tolist()
+    # without the twins the grazed side merges (its ball and arm join the
+    # trunk and the head) and the other does not
+    assert len(set(lopsided)) < 6
+    assert lopsided.count(lopsided[2]) == 1 and lopsided.count(lopsided[4]) == 1
+    labels = collapse(inp, crit, sides=sides, twins=twins).labels.tolist()
+    assert len(set(labels)) == 6  # no ball joins the head, on either side

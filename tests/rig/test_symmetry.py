@@ -205,3 +205,17 @@ def test_twin_asymmetry_counts_pairs_whose_joints_do_not_mirror() -> None:
     assert twin_asymmetry(np.array([0, 1, 1, 2, 2, 1]), twins) == (2, 0)
     # the right side splits what the left keeps together: both pairs differ
     assert twin_asymmetry(np.array([0, 1, 1, 2, 3, 1]), twins) == (2, 2)
+
+
+def test_a_plane_that_pairs_no_parts_loses_to_one_that_does() -> None:
+    # A toy of boxes all centred front to back (z = 0) lies whole on its
+    # front-back plane; across x its arms and legs pair, but a weapon in its
+    # right hand has no twin. The front-back plane maps more area (every part
+    # onto itself) and had won, making every part a part of the plane.
+    c, a = biped_centres()
+    c = np.vstack([c, [[-0.5, 1.5, 0.0]]])  # the weapon, beside the right hand
+    a = np.append(a, 0.4)
+    masks, axis = sides(c, a, diagonal=2.0)
+    assert axis == 0
+    assert masks.tolist()[:6] == [CENTRE, CENTRE, SIDE_A, SIDE_B, SIDE_A, SIDE_B]
+    assert masks[6] == 0

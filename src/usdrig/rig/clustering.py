@@ -155,6 +155,7 @@ class _State:
         sides: np.ndarray | None = None,
         apart: np.ndarray | None = None,
         attach: float = 0.0,
+        twins: np.ndarray | None = None,
     ) -> None:
         n = inp.n_nodes
         self.inp = inp
@@ -186,7 +187,7 @@ class _State:
             self.nbr[i][j] = [1.0, float(inp.touch[e, 0]), float(inp.touch[e, 1]), nb]
             self.nbr[j][i] = [1.0, float(inp.touch[e, 1]), float(inp.touch[e, 0]), nb]
         # Original nodes each node is a satellite of (see Criteria.satellite).
-        self.sat_hosts = _satellite_hosts(self.nbr)
+        self.sat_hosts = _satellite_hosts(self.nbr, twins)
         self.size = np.ones(n, np.int64)
         self.grounded = np.zeros(n, bool) if inp.grounded is None else inp.grounded.astype(bool)
         self.part_side = (
@@ -434,7 +435,9 @@ class _State:
         self.costs.append(cost)
 
 
-def _satellite_hosts(nbr: list[dict[int, list[float]]]) -> list[frozenset[int]]:
+def _satellite_hosts(
+    nbr: list[dict[int, list[float]]], twins: np.ndarray | None = None
+) -> list[frozenset[int]]:
     """Per node, the nodes it is a satellite of (see Criteria.satellite).
 
     *a* is a satellite of a neighbour *h* when it has two or more neighbours
@@ -442,7 +445,21 @@ def _satellite_hosts(nbr: list[dict[int, list[float]]]) -> list[frozenset[int]]:
     across a head that touches the locks of hair on it but not the head
     itself (two or more neighbours, each touching *h*). Such a band is a
     satellite of *h* as well; it joins *h* once a lock has.
+
+    With *twins* (each node's mirror twin, itself on the plane, -1 for none)
+    the test reads only contacts that both sides have: a contact between two
+    nodes with twins whose twins do not touch is left out. The test reads
+    which parts touch, and a graze of one sample on one side only (a T-posed
+    arm under a big head) had made one shoulder ball a satellite of the head
+    and left its twin a joint. Contacts with a part that has no twin (a
+    headphone on one ear) count as they are.
     """
+    if twins is not None:
+        tw = np.asarray(twins)
+        nbr = [
+            {k: e for k, e in nb.items() if tw[a] < 0 or tw[k] < 0 or int(tw[k]) in nbr[int(tw[a])]}
+            for a, nb in enumerate(nbr)
+        ]
     n = len(nbr)
     riders: list[frozenset[int]] = [frozenset()] * n
     for a in range(n):
@@ -568,7 +585,7 @@ def collapse(
     """
     if twins is not None:
         inp = symmetric_contacts(inp, twins)
-    st = _State(inp, sides, apart, criteria.attach)
+    st = _State(inp, sides, apart, criteria.attach, twins)
     if preset is not None and start is None:
         for members in _preset_groups(preset):
             for j in members[1:]:

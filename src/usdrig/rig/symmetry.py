@@ -166,11 +166,27 @@ def _best_plane(
     scores: np.ndarray, found: list[tuple[float, np.ndarray, np.ndarray] | None]
 ) -> tuple[int, float, np.ndarray | None, np.ndarray | None]:
     axis = int(np.argmax(scores))  # the lowest axis on ties
+    # A plane that pairs no parts, every part it matches lying on it, says
+    # nothing of left and right: a toy built of boxes centred front to back
+    # lies on its front-back plane whole, which scores more than its true
+    # plane as soon as one part (a weapon, a tail) has no mirror image. A
+    # plane that pairs parts wins over one that pairs none.
+    pairs = np.array([_paired(f) for f in found])
+    if not pairs[axis] and pairs.any():
+        axis = int(np.argmax(np.where(pairs, scores, -1.0)))
     best = found[axis]
     if best is None or scores[axis] < tolerances.SYMMETRY_MIN_AREA:
         return -1, 0.0, None, None
     mid, ok, match = best
     return axis, float(mid), ok, match
+
+
+def _paired(found: tuple[float, np.ndarray, np.ndarray] | None) -> bool:
+    """Does the plane match some part to a part other than itself?"""
+    if found is None:
+        return False
+    _mid, ok, match = found
+    return bool((ok & (match != np.arange(match.shape[0]))).any())
 
 
 def voted_planes(
