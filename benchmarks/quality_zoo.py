@@ -152,12 +152,15 @@ def zoo_character(seed: int) -> Character:
             ch.joint(f"Leg.{side}", "Hips", [x, leg_top, 0.0])
             ch.part(
                 f"leg_{side}",
-                _box([leg_w, leg_top + ov, leg_d], [x, leg_top / 2, 0]),
+                _box(
+                    [leg_w, leg_top + ov / 2, leg_d], [x, (leg_top + ov / 2) / 2, 0]
+                ),  # sole on y = 0
                 f"Leg.{side}",
             )
             continue
         foot_h = 0.12 * leg_top + 0.05 if n == 3 else 0.0
         knee = foot_h + 0.5 * (leg_top - foot_h)
+        shin_lo = foot_h - ov / 2 if n == 3 else 0.0
         ch.joint(f"UpperLeg.{side}", "Hips", [x, leg_top, 0.0])
         ch.part(
             f"thigh_{side}",
@@ -167,7 +170,11 @@ def zoo_character(seed: int) -> Character:
         ch.joint(f"LowerLeg.{side}", f"UpperLeg.{side}", [x, knee, 0.0])
         ch.part(
             f"shin_{side}",
-            _box([0.9 * leg_w, knee - foot_h + ov, 0.9 * leg_d], [x, (knee + foot_h) / 2, 0]),
+            # into the foot by half the overlap, or with its sole on y = 0
+            _box(
+                [0.9 * leg_w, knee - shin_lo + ov / 2, 0.9 * leg_d],
+                [x, (knee + ov / 2 + shin_lo) / 2, 0],
+            ),
             f"LowerLeg.{side}",
         )
         if n == 3:
@@ -262,7 +269,10 @@ def zoo_character(seed: int) -> Character:
     n = d["arms"]
     if d["pose"] == "down":
         # hanging hands end above the knees (half the leg's length up)
-        d["arm_length"] = min(d["arm_length"], shoulder_y + 0.1 - 0.5 * leg_top)
+        start = shoulder_y + 0.1
+        if d["shoulder"] == "ball":
+            start = shoulder_y - 0.6 * 0.75 * max(arm_w, arm_d)  # below the ball's centre
+        d["arm_length"] = min(d["arm_length"], start - 0.5 * leg_top)
     la = d["arm_length"]
     lengths = {1: [la], 2: [0.5 * la, 0.5 * la], 3: [0.4 * la, 0.37 * la, 0.23 * la]}[n]
     names = {1: ["Arm"], 2: ["UpperArm", "LowerArm"], 3: ["UpperArm", "LowerArm", "Hand"]}[n]

@@ -233,6 +233,7 @@ def load_benchmark(name: str):
         sys.path.append(folder)
     spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
     mod = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault(name, mod)  # dataclasses look their module up while it loads
     spec.loader.exec_module(mod)
     return mod
 

@@ -586,7 +586,9 @@ def test_the_limb_that_fits_best_takes_the_clip_arm(shared_data) -> None:
     details = rig_model(split(load_scene(model), "islands"))
     an = animate(details, load_motion(shared_data / "motion" / "clips" / "jesse_dance.bvh"))
     src = dict(zip(an.rig.joint_names, an.mapping.source_names, strict=True))
-    pairs = (("Cylinder_001_17", "Cylinder_001_4", "R"), ("Cylinder_001_18", "Cylinder_001_5", "L"))
+    # joint names follow the tree order (the hip sockets hang from the body since
+    # the legs join the tree after the trunk: usdrig.rig.tree.build_tree legs)
+    pairs = (("Cylinder_001_19", "Cylinder_001_6", "R"), ("Cylinder_001_20", "Cylinder_001_7", "L"))
     for gun, plate, side in pairs:
         assert joint_side(src[gun]) == side, src  # a gun arm, driven by the clip's arm
         assert joint_side(src[plate]) is None, src  # a plate, with the body

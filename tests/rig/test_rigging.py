@@ -378,3 +378,48 @@ def test_a_box_character_gets_legs_arms_and_elbows(shared_data, tmp_path) -> Non
     assert (got["leg_left"], got["leg_right"]) == ("LeftUpLeg", "RightUpLeg"), got
     assert (got["arm_left"], got["arm_left_1"]) == ("LeftArm", "LeftForeArm"), got
     assert (got["arm_right"], got["arm_right_1"]) == ("RightArm", "RightForeArm"), got
+
+
+def test_an_arm_pressed_along_a_thigh_hangs_from_the_trunk() -> None:
+    # A box torso on legs of three pieces (thigh, shin, foot), each arm
+    # hanging beside its thigh and pressed against it along its length: the
+    # arm touches the thigh more than the torso it leaves. The thigh reaches
+    # no lower than the arm, but its leg carries the body to the ground
+    # (usdrig.rig.clustering.carries_to_ground): the arm had merged with the
+    # thigh, or carried the whole leg in the tree.
+    leg = [
+        ([0.05, 0.6, -0.2], [0.45, 1.02, 0.2]),  # thigh
+        ([0.07, 0.2, -0.18], [0.43, 0.62, 0.18]),  # shin
+        ([0.05, 0.0, -0.2], [0.45, 0.22, 0.4]),  # foot
+        ([0.45, 0.35, -0.15], [0.75, 1.15, 0.15]),  # arm, along the thigh
+    ]
+    lo, hi = [[-0.5, 1.0, -0.3]], [[0.5, 2.0, 0.3]]  # torso
+    for a, b in leg:
+        lo.append(a)
+        hi.append(b)
+    for a, b in leg:
+        lo.append([-b[0], a[1], a[2]])
+        hi.append([-a[0], b[1], b[2]])
+    rig = rig_model(boxes(lo, hi)).rig
+    parents, cj, model = rig.joint_parents, rig.component_joint, rig.model
+    # whatever pieces the arms are cut into (usdrig.rig.elbows), no arm joint
+    # is a leg joint's descendant, no leg joint an arm joint's, none both
+    tri = model.scene.points[model.scene.triangles].mean(axis=1)
+    centre = np.array([tri[model.tri_component == c].mean(0) for c in range(model.n_components)])
+    is_arm = np.abs(centre[:, 0]) > 0.46
+    is_leg = (np.abs(centre[:, 0]) < 0.46) & (centre[:, 1] < 1.0)
+    arm_joints = set(cj[is_arm].tolist())
+    leg_joints = set(cj[is_leg].tolist())
+    assert not arm_joints & leg_joints
+
+    def ancestors(k: int) -> set[int]:
+        out = set()
+        while parents[k] >= 0:
+            k = int(parents[k])
+            out.add(k)
+        return out
+
+    for j in arm_joints:
+        assert not ancestors(j) & leg_joints
+    for j in leg_joints:
+        assert not ancestors(j) & arm_joints

@@ -17,7 +17,13 @@ from scipy.sparse.csgraph import shortest_path
 from usdrig import tolerances
 from usdrig.core.names import unique_identifiers
 from usdrig.errors import InputError
-from usdrig.rig.clustering import Clustering, ClusterInput, Criteria, collapse
+from usdrig.rig.clustering import (
+    Clustering,
+    ClusterInput,
+    Criteria,
+    carries_to_ground,
+    collapse,
+)
 from usdrig.rig.components import Model
 from usdrig.rig.contact import ContactGraph, contact_graph
 from usdrig.rig.elbows import find_elbows
@@ -268,10 +274,18 @@ def _rig_parts(
     weight = np.maximum(graph.touch.sum(axis=1).astype(np.float64), 1.0)
     central = None
     masks = None
+    legs = None
     if side is not None:
         masks = np.zeros(high.n_clusters, np.int64)
         np.bitwise_or.at(masks, high.labels, side)
         central = masks == CENTRE
+        if inp.grounded is not None:
+            nbr: list[set[int]] = [set() for _ in range(c)]
+            for a, b in graph.edges.tolist():
+                nbr[a].add(b)
+                nbr[b].add(a)
+            carries = carries_to_ground(inp.grounded.astype(bool), side, nbr)
+            legs = np.bincount(high.labels, carries, high.n_clusters) > 0
     tree = build_tree(
         high.labels,
         high.n_clusters,
@@ -283,6 +297,7 @@ def _rig_parts(
         central,
         masks,
         _cut_pairs(high.labels, cut_apart),
+        legs,
     )
     # Joint k is cluster tree.order[k]; every component follows its cluster's joint.
     joint_of_cluster = np.empty(high.n_clusters, np.int64)

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -189,9 +190,13 @@ class _State:
         # Original nodes each node is a satellite of (see Criteria.satellite).
         self.sat_hosts = _satellite_hosts(self.nbr, twins)
         self.size = np.ones(n, np.int64)
-        self.grounded = np.zeros(n, bool) if inp.grounded is None else inp.grounded.astype(bool)
         self.part_side = (
             np.zeros(n, np.int64) if inp.part_sides is None else inp.part_sides.astype(np.int64)
+        )
+        self.grounded = (
+            np.zeros(n, bool)
+            if inp.grounded is None
+            else carries_to_ground(inp.grounded.astype(bool), self.part_side, self.nbr)
         )
         self.members: list[list[int]] = [[a] for a in range(n)]
         self.history: list[tuple[int, int]] = []
@@ -479,6 +484,38 @@ def _satellite_hosts(
                 | riders[a]
             )
     return hosts
+
+
+def carries_to_ground(
+    grounded: np.ndarray, part_side: np.ndarray, nbr: Sequence[Collection[int]]
+) -> np.ndarray:
+    """(C,) bool: the parts that reach the ground, and the parts off the mirror
+    plane that carry the body to it: a leg's thigh, whose shin and foot below
+    it touch no part of the plane.
+
+    From the grounded parts that touch no part of the plane (a foot) the flag
+    spreads over the parts off the plane that touch none either (a shin, a
+    knee), and on to the parts off the plane they touch (the thigh, which
+    touches the hips). Read per part, a leg of
+    three pieces had a thigh no nearer the ground than an arm hanging beside
+    it, and an arm pressed against a thigh merged with it into one limb.
+    *nbr*: each part's neighbours in the contact graph.
+    """
+    out = grounded.copy()
+    centre = (part_side & _CENTRE_ONLY).astype(bool)
+    off = (part_side != 0) & ~centre
+    free = off & np.array([not any(centre[k] for k in nb) for nb in nbr], bool)
+    # A grounded part touching the plane (a one-piece leg) passes nothing on:
+    # an arm pressed against it does not carry the body.
+    stack = np.flatnonzero(grounded & free).tolist()
+    while stack:
+        a = stack.pop()
+        for k in nbr[a]:
+            if not out[k] and off[k]:
+                out[k] = True
+                if free[k]:
+                    stack.append(k)
+    return out
 
 
 # A cluster may not hold the centre and a side, or both sides, of a mirror-symmetric model.

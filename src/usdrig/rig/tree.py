@@ -21,6 +21,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import breadth_first_order, minimum_spanning_tree, shortest_path
 
 from usdrig import tolerances
+from usdrig.rig.symmetry import CENTRE as CENTRE_BIT
 from usdrig.rig.symmetry import SIDE_A, SIDE_B
 
 
@@ -96,6 +97,7 @@ def build_tree(
     central: np.ndarray | None = None,
     sides: np.ndarray | None = None,
     cuts: list[tuple[int, int]] | None = None,
+    legs: np.ndarray | None = None,
 ) -> JointTree:
     """Root, spanning tree and pivots of a clustering.
 
@@ -126,6 +128,15 @@ def build_tree(
         so the cut-out piece hangs from the rest of its part, a chain from the
         trunk, whatever else it presses against (Kenney blocky's box forearm
         touches its torso more than its upper arm, and had hung from it).
+    legs : (K,) bool, optional
+        Clusters that carry the body to the ground
+        (:func:`usdrig.rig.clustering.carries_to_ground`). An edge between
+        one and a cluster that does not, both off the plane, joins the
+        tree after every edge but those across the plane: an arm hanging
+        against a leg hangs from the trunk it leaves, and the leg too, not
+        one from the other (a toy's box arm pressed along its thigh, whose
+        contact is its largest, had carried the whole leg). A part touching
+        only a leg (a holster, a knee pad) still hangs from it.
     """
     c = labels.shape[0]
     ends = node_centres[node_edges]
@@ -159,6 +170,12 @@ def build_tree(
         one_side = (sides == SIDE_A) | (sides == SIDE_B)
         across = one_side[ca] & one_side[cb] & (sides[ca] != sides[cb])
         cost = cost + np.where(across, 2.0 * (wsum.max() + 1.0), 0.0)
+    if legs is not None and sides is not None and sides.any():
+        # off the plane: of one side, or of none (a piece whose twin the
+        # sampling missed, a weapon)
+        off = (sides & CENTRE_BIT) == 0
+        arm_leg = off[ca] & off[cb] & (legs[ca] != legs[cb])
+        cost = cost + np.where(arm_leg, wsum.max() + 1.0, 0.0)
     if cuts:
         ends = np.array(cuts, np.int64).reshape(-1, 2)
         keys = np.minimum(ends[:, 0], ends[:, 1]) * n_clusters + np.maximum(ends[:, 0], ends[:, 1])
