@@ -882,3 +882,46 @@ def test_mirror_twins_win_or_give_way_together(shared_data) -> None:
     left, right = src.index("LeftArm"), src.index("RightArm")
     mirrored = pos[right] * np.array([-1.0, 1.0, 1.0])
     assert np.abs(pos[left] - mirrored).max() < 0.02 * height, (pos[left], pos[right])
+
+
+@pytest.mark.parametrize("seed", [6, 8])
+def test_ears_under_a_hat_are_no_arms(shared_data, tmp_path, seed) -> None:
+    """The zoo's seeds 6 and 8: a ball head about twice the torso's height
+    with ears on its sides and an antenna (and, seed 8, a hat) above it, the
+    arms leaving the torso below. In the kick the ears fit the clip's raised
+    arms better than the arms do (16.1 against 23.0 on seed 8), and the rule
+    that gives the head's limbs no clip limb read the antenna or hat as the
+    trunk's top. The arms leave the trunk at the torso, the ears above it at
+    the head: the ears follow the head and the arms take the clip's arms."""
+    from conftest import load_benchmark
+
+    zoo = load_benchmark("quality_zoo")
+    glb, _gt, ch = zoo.write_character(seed, tmp_path)
+    assert ch.description["ears"] and ch.description["antenna"]
+    details = rig_model(split(load_scene(glb), "islands"))
+    an = animate(details, load_motion(shared_data / "motion" / "clips" / "bandai_kick.bvh"))
+    src = dict(zip(an.rig.joint_names, an.mapping.source_names, strict=True))
+    ears = [n for n in src if n.startswith("ear_")]
+    arms = [n for n in src if n.startswith(("upperarm_", "lowerarm_", "hand_"))]
+    assert ears and arms
+    assert all(src[n] == "" for n in ears), src
+    for side in ("L", "R"):
+        driven = [src[n] for n in arms if n.endswith(side) and src[n]]
+        assert driven and all(joint_side(s) == side and "Leg" not in s for s in driven), src
+
+
+def test_a_tail_is_no_spine(shared_data, tmp_path) -> None:
+    """The zoo's seed 10 has a tail of two pieces behind its hips and a neck
+    under its ball head. Both are branches on the mirror plane; the tail had
+    taken the clip's lower back and neck. The clip's trunk rises from its
+    hips to its head, and only the rig's branch through its top follows it."""
+    from conftest import load_benchmark
+
+    zoo = load_benchmark("quality_zoo")
+    glb, _gt, ch = zoo.write_character(10, tmp_path)
+    assert ch.description["tail"] == 2 and ch.description["neck"]
+    details = rig_model(split(load_scene(glb), "islands"))
+    an = animate(details, load_motion(shared_data / "motion" / "clips" / "cmu_12_01_walk.bvh"))
+    src = dict(zip(an.rig.joint_names, an.mapping.source_names, strict=True))
+    assert src["tail1"] == "" and src["tail2"] == "", src
+    assert src["neck"] == "Neck", src

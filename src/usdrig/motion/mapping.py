@@ -418,6 +418,36 @@ def map_skeletons(
             kept[on_top] = False
             trunk_only.extend(on_top)
 
+    # Ours: and a clip's arms leave its trunk at one joint, the chest. Limbs
+    # that do not reach the ground leave a rig's trunk at several joints of one
+    # chain (a toy's arms at its torso, its ears at the head above it): the
+    # lowest such joint above the legs' is the chest, and the limbs leaving the
+    # trunk above it are the head's and follow it (a big ball head's ears had
+    # fit the kick's raised arms better than its arms: 16.1 against 23.0). A
+    # hat or an antenna above the head makes the rule above miss its ears.
+    # Limbs leaving where the legs do (plates on the hips) are not counted.
+    if grounds_known:
+        head_limbs = _head_limbs(rig, r_br, r_limb, r_side, kept)
+        if head_limbs and len(head_limbs) < int(kept.sum()):
+            kept[head_limbs] = False
+            trunk_only.extend(head_limbs)
+
+    # Ours: a clip's trunk rises from its hips to its head, and so does the
+    # rig's: the branch on the mirror plane through the trunk's top. Another
+    # branch on the plane (a tail, a backpack) has no counterpart in the clip
+    # and follows its parent: every tail of the zoo (docs/zoo.md) had taken
+    # the clip's lower back and neck, and its head then no clip joint.
+    # A model that would keep no branch then (a lamp, all one stack on the
+    # plane, whose top branch found no clip branch) keeps them.
+    if grounds_known and top >= 0:
+        aside = [
+            i
+            for i in np.flatnonzero(kept).tolist()
+            if r_limb[int(r_br[i][-1])] < 0 and top not in r_br[i].tolist()
+        ]
+        if len(aside) < int(kept.sum()):
+            kept[aside] = False
+
     # Ours: one rig limb per clip limb. A clip limb (an arm, a leg: the subtree
     # from its first joint off the mirror plane) drives one rig limb; another
     # rig limb that chose it has no counterpart in the clip and follows its
@@ -1190,6 +1220,57 @@ def _alternatives(
 def _centroids(tree: MapTree) -> np.ndarray:
     """(N, 3) the middle of each node's own extent: halfway from its pivot to its tip."""
     return tree.positions if tree.tips is None else (tree.positions + tree.tips) / 2.0
+
+
+def _head_limbs(
+    rig: MapTree,
+    r_br: list[np.ndarray],
+    r_limb: np.ndarray,
+    r_side: np.ndarray,
+    kept: np.ndarray,
+) -> list[int]:
+    """The kept branches of limbs that leave the trunk above its chest (see
+    map_skeletons): limbs that do not reach the ground leave the trunk
+    sideways (their first joint more to the side of the joint they leave than
+    in front of it or behind) at two or more joints of one chain, above the
+    joints the legs leave from; the lowest of those joints is the chest, the
+    branches leaving above it are returned."""
+    if rig.grounded is None:
+        return []
+    reach = _subtree_sums(rig.parents, rig.grounded.astype(np.float64)) > 0
+
+    def leaves_at(first: int) -> int:
+        p = int(rig.parents[first])
+        while p >= 0 and r_side[p] != 0:
+            p = int(rig.parents[p])
+        return p
+
+    mid = _centroids(rig)
+    legs_at, others = set(), {}
+    for i in np.flatnonzero(kept).tolist():
+        first = int(r_limb[int(r_br[i][-1])])
+        if first < 0:
+            continue
+        at = leaves_at(first)
+        if at < 0:
+            continue
+        if reach[first]:
+            legs_at.add(at)
+            continue
+        # a limb leaves the trunk sideways, as arms and ears do; one leaving
+        # it to the front or back (the cyberpunk walker's back plates) is no
+        # arm and marks no chest
+        off = rig.positions[first] - mid[at]
+        if abs(float(off[0])) >= abs(float(off[2])):
+            others.setdefault(at, []).append(i)
+    levels = [a for a in others if a not in legs_at]
+    if len(levels) < 2:
+        return []
+    chains = {a: set(_path_from_root(rig.parents, a)) for a in levels}
+    chest = [a for a in levels if all(a in chains[b] for b in levels)]
+    if not chest:
+        return []  # not one chain: two trunks, or branches of one
+    return sorted(i for a in levels if a != chest[0] for i in others[a])
 
 
 def _trunk_top(tree: MapTree) -> int:
