@@ -925,3 +925,19 @@ def test_a_tail_is_no_spine(shared_data, tmp_path) -> None:
     src = dict(zip(an.rig.joint_names, an.mapping.source_names, strict=True))
     assert src["tail1"] == "" and src["tail2"] == "", src
     assert src["neck"] == "Neck", src
+
+
+def test_a_head_on_a_neck_of_its_own_turns_on_it(shared_data, tmp_path) -> None:
+    """The zoo's seed 10: a ball head on a neck cylinder an eighth of its
+    surface. The branch matching gave both the clip's neck, so the head
+    followed the neck; a head that stands on a neck takes a clip joint of the
+    clip's head below the neck's."""
+    from conftest import load_benchmark
+
+    zoo = load_benchmark("quality_zoo")
+    glb, _gt, _ch = zoo.write_character(10, tmp_path)
+    details = rig_model(split(load_scene(glb), "islands"))
+    an = animate(details, load_motion(shared_data / "motion" / "clips" / "cmu_12_01_walk.bvh"))
+    src = dict(zip(an.rig.joint_names, an.mapping.source_names, strict=True))
+    assert src["neck"] == "Neck", src
+    assert src["head"] in ("Neck1", "Head"), src
