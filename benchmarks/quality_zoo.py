@@ -150,13 +150,9 @@ def zoo_character(seed: int) -> Character:
         n = d["legs"]
         if n == 1:
             ch.joint(f"Leg.{side}", "Hips", [x, leg_top, 0.0])
-            ch.part(
-                f"leg_{side}",
-                _box(
-                    [leg_w, leg_top + ov / 2, leg_d], [x, (leg_top + ov / 2) / 2, 0]
-                ),  # sole on y = 0
-                f"Leg.{side}",
-            )
+            # its sole on y = 0, its top into the hips
+            leg = _box([leg_w, leg_top + ov / 2, leg_d], [x, (leg_top + ov / 2) / 2, 0])
+            ch.part(f"leg_{side}", leg, f"Leg.{side}")
             continue
         foot_h = 0.12 * leg_top + 0.05 if n == 3 else 0.0
         knee = foot_h + 0.5 * (leg_top - foot_h)
@@ -264,15 +260,16 @@ def zoo_character(seed: int) -> Character:
     # Arms: from the shoulder, along the pose's direction.
     arm_w = min(0.3 * tw, 0.32)
     arm_d = min(0.6 * td, 0.35)
+    ball_r = 0.75 * max(arm_w, arm_d)  # a shoulder ball's radius
     shoulder_y = top - 0.2 * th - (0.18 if d["neck"] else 0.0)
     angle = {"T": 0.0, "A": 40.0, "down": 90.0}[d["pose"]]
     n = d["arms"]
     if d["pose"] == "down":
         # hanging hands end above the knees (half the leg's length up)
-        start = shoulder_y + 0.1
+        hang_top = shoulder_y + 0.1
         if d["shoulder"] == "ball":
-            start = shoulder_y - 0.6 * 0.75 * max(arm_w, arm_d)  # below the ball's centre
-        d["arm_length"] = min(d["arm_length"], start - 0.5 * leg_top)
+            hang_top = shoulder_y - 0.6 * ball_r  # below the ball's centre
+        d["arm_length"] = min(d["arm_length"], hang_top - 0.5 * leg_top)
     la = d["arm_length"]
     lengths = {1: [la], 2: [0.5 * la, 0.5 * la], 3: [0.4 * la, 0.37 * la, 0.23 * la]}[n]
     names = {1: ["Arm"], 2: ["UpperArm", "LowerArm"], 3: ["UpperArm", "LowerArm", "Hand"]}[n]
@@ -286,7 +283,7 @@ def zoo_character(seed: int) -> Character:
             origin = np.array([sx * (tw / 2 - ov), shoulder_y, 0.0])
         parent = trunk
         if d["shoulder"] == "ball":
-            r = 0.75 * max(arm_w, arm_d)
+            r = ball_r
             # a hanging arm touches the leg below it at most (its inner face
             # flush with the torso's side), as a flush arm does
             reach = max(0.5 * r, 0.5 * arm_w - ov) if d["pose"] == "down" else 0.3 * r

@@ -428,7 +428,7 @@ def test_a_gun_barrel_housed_in_its_pod_turns_with_it(shared_data, tmp_path) -> 
     for j in spinning:
         assert driven[j] == "" or held[j]["frames"] == 1.0, (j, driven[j], held)
     rep = rigeval(shared_data, out, motion=clip)
-    assert rep["animation"]["dislocation_p95_pct"] < 8.0, rep["animation"]
+    assert rep["animation"]["dislocation_p95_pct"] < 7.0, rep["animation"]
     assert rep["fidelity"]["angle_median_deg"] <= 1.0, rep["fidelity"]
 
 

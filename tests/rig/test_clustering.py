@@ -536,8 +536,8 @@ def test_a_thigh_carries_the_body_to_the_ground_and_an_arm_beside_it_does_not() 
     # 0 hips (plane); left: 1 thigh, 2 shin, 3 foot (on the ground), 4 an arm
     # pressed against the thigh, 5 a one-piece leg on the right with 6 an arm
     # pressed against it, 7 a pad on the shin
-    nbr = [{1, 4, 5, 6}, {0, 2, 4}, {1, 3, 7}, {2}, {0, 1}, {0, 6}, {0, 5}, {2}]
+    edges = np.array([[0, 1], [0, 4], [0, 5], [0, 6], [1, 2], [1, 4], [2, 3], [2, 7], [5, 6]])
     grounded = np.array([False, False, False, True, False, True, False, False])
     side = np.array([1, 4, 4, 4, 4, 2, 2, 4])
-    got = carries_to_ground(grounded, side, nbr)
+    got = carries_to_ground(grounded, side, edges)
     assert got.tolist() == [False, True, True, True, False, True, False, True]

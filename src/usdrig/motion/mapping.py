@@ -877,20 +877,17 @@ def _head_by_attachment(
         neck = float(rig.share[p]) <= tolerances.MAPPING_NECK_SHARE * float(carried[k])
         while p >= 0 and out[p] < 0:
             p = int(rig.parents[p])
-        if (out[k] < 0 or out[k] == out[p]) and neck and p >= 0 and head_m[out[p]]:
+        under = _subtree(motion.parents, int(out[p])) if p >= 0 else None
+        if under is not None and neck and head_m[out[p]] and out[k] in (-1, out[p]):
             # a head on a neck that the branches gave no clip joint, or the
             # neck's, takes the clip's head joint below the neck's it costs
             # least on (a toy's ball head on a neck of its own had turned
             # with the neck)
-            below = [
-                int(m)
-                for m in clip_head
-                if m != out[p] and _subtree(motion.parents, int(out[p]))[m]
-            ]
+            below = [int(m) for m in clip_head if m != out[p] and under[m]]
             if below:
                 out[k] = min(below, key=lambda m: float(base[k, m]))
             continue
-        deeper = p < 0 or (out[k] != out[p] and bool(_subtree(motion.parents, int(out[p]))[out[k]]))
+        deeper = under is None or (out[k] != out[p] and bool(under[out[k]]))
         if out[k] >= 0 and not (head_m[out[k]] and deeper and neck):
             out[k] = -1
     return out

@@ -280,11 +280,7 @@ def _rig_parts(
         np.bitwise_or.at(masks, high.labels, side)
         central = masks == CENTRE
         if inp.grounded is not None:
-            nbr: list[set[int]] = [set() for _ in range(c)]
-            for a, b in graph.edges.tolist():
-                nbr[a].add(b)
-                nbr[b].add(a)
-            carries = carries_to_ground(inp.grounded.astype(bool), side, nbr)
+            carries = carries_to_ground(inp.grounded.astype(bool), side, graph.edges)
             legs = np.bincount(high.labels, carries, high.n_clusters) > 0
     tree = build_tree(
         high.labels,

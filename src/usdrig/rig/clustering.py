@@ -36,10 +36,11 @@ from __future__ import annotations
 
 import heapq
 import math
-from collections.abc import Collection, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from usdrig import tolerances
 
@@ -196,7 +197,7 @@ class _State:
         self.grounded = (
             np.zeros(n, bool)
             if inp.grounded is None
-            else carries_to_ground(inp.grounded.astype(bool), self.part_side, self.nbr)
+            else carries_to_ground(inp.grounded.astype(bool), self.part_side, inp.edges)
         )
         self.members: list[list[int]] = [[a] for a in range(n)]
         self.history: list[tuple[int, int]] = []
@@ -486,9 +487,7 @@ def _satellite_hosts(
     return hosts
 
 
-def carries_to_ground(
-    grounded: np.ndarray, part_side: np.ndarray, nbr: Sequence[Collection[int]]
-) -> np.ndarray:
+def carries_to_ground(grounded: np.ndarray, part_side: np.ndarray, edges: np.ndarray) -> np.ndarray:
     """(C,) bool: the parts that reach the ground, and the parts off the mirror
     plane that carry the body to it: a leg's thigh, whose shin and foot below
     it touch no part of the plane.
@@ -496,26 +495,31 @@ def carries_to_ground(
     From the grounded parts that touch no part of the plane (a foot) the flag
     spreads over the parts off the plane that touch none either (a shin, a
     knee), and on to the parts off the plane they touch (the thigh, which
-    touches the hips). Read per part, a leg of
-    three pieces had a thigh no nearer the ground than an arm hanging beside
-    it, and an arm pressed against a thigh merged with it into one limb.
-    *nbr*: each part's neighbours in the contact graph.
+    touches the hips). Read per part, a leg of three pieces had a thigh no
+    nearer the ground than an arm hanging beside it, and an arm pressed
+    against a thigh merged with it into one limb. A grounded part touching the
+    plane (a one-piece leg) passes nothing on: an arm pressed against it does
+    not carry the body. *edges*: (E, 2) the contact graph's edges.
     """
-    out = grounded.copy()
+    n = grounded.shape[0]
+    edges = np.asarray(edges, np.int64).reshape(-1, 2)
     centre = (part_side & _CENTRE_ONLY).astype(bool)
     off = (part_side != 0) & ~centre
-    free = off & np.array([not any(centre[k] for k in nb) for nb in nbr], bool)
-    # A grounded part touching the plane (a one-piece leg) passes nothing on:
-    # an arm pressed against it does not carry the body.
-    stack = np.flatnonzero(grounded & free).tolist()
-    while stack:
-        a = stack.pop()
-        for k in nbr[a]:
-            if not out[k] and off[k]:
-                out[k] = True
-                if free[k]:
-                    stack.append(k)
-    return out
+    a, b = edges[:, 0], edges[:, 1]
+    touches_plane = np.zeros(n, bool)
+    touches_plane[a[centre[b]]] = True
+    touches_plane[b[centre[a]]] = True
+    free = off & ~touches_plane
+    # the free parts joined through free parts to a grounded free part
+    inner = free[a] & free[b]
+    graph = coo_matrix((np.ones(int(inner.sum())), (a[inner], b[inner])), shape=(n, n))
+    _count, piece = connected_components(graph, directed=False)
+    reached = free & np.isin(piece, piece[grounded & free])
+    # and the parts off the plane they touch
+    near = np.zeros(n, bool)
+    near[b[reached[a]]] = True
+    near[a[reached[b]]] = True
+    return grounded | reached | (off & near)
 
 
 # A cluster may not hold the centre and a side, or both sides, of a mirror-symmetric model.

@@ -21,8 +21,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import breadth_first_order, minimum_spanning_tree, shortest_path
 
 from usdrig import tolerances
-from usdrig.rig.symmetry import CENTRE as CENTRE_BIT
-from usdrig.rig.symmetry import SIDE_A, SIDE_B
+from usdrig.rig.symmetry import CENTRE, SIDE_A, SIDE_B
 
 
 @dataclass(frozen=True)
@@ -173,7 +172,7 @@ def build_tree(
     if legs is not None and sides is not None and sides.any():
         # off the plane: of one side, or of none (a piece whose twin the
         # sampling missed, a weapon)
-        off = (sides & CENTRE_BIT) == 0
+        off = (sides & CENTRE) == 0
         arm_leg = off[ca] & off[cb] & (legs[ca] != legs[cb])
         cost = cost + np.where(arm_leg, wsum.max() + 1.0, 0.0)
     if cuts:
