@@ -185,3 +185,65 @@ def test_an_elbowed_arm_takes_the_clips_upper_arm_and_forearm(shared_data, clip:
     for upper, fore in arms:
         assert re.search("ForeArm|LowerArm", fore), arms
         assert re.search("(Left|Right)Arm$|UpperArm_", upper), arms
+
+
+def _two_part_arms(forearm: int) -> object:
+    """A voxel figure whose T-posed arms are an upper arm 6 voxels long and two
+    thick (3 times as long as thick) and, with *forearm* > 0, a forearm of that
+    many voxels continuing it outwards, each a part of its own; legs, torso and
+    head of their own too. Its mirror plane is x = 4."""
+    from usdrig.io.scene import PrimInfo, Scene
+
+    bench = load_benchmark("bench_limbs")
+    box = bench.box
+    regions = [box(1, 3, 0, 8), box(5, 7, 0, 8), box(1, 7, 8, 16), box(2, 6, 16, 19)]
+    regions += [box(7, 13, 13, 15), box(-5, 1, 13, 15)]  # upper arms
+    if forearm:
+        regions += [box(13, 13 + forearm, 13, 15), box(1 - 6 - forearm, -5, 13, 15)]
+    points, tris, prim = [], [], []
+    for k, vox in enumerate(regions):
+        # each region apart from the next by a hair
+        p, t = bench.voxel_surface(vox, (0.0, 0.02 * k, 0.0))
+        tris.append(t + sum(len(q) for q in points))
+        points.append(p)
+        prim.append(np.full(len(t), k, np.int64))
+    n = len(regions)
+    scene = Scene(
+        points=np.concatenate(points),
+        triangles=np.concatenate(tris),
+        tri_prim=np.concatenate(prim),
+        prims=PrimInfo(
+            paths=tuple(f"/figure/part{k}" for k in range(n)),
+            materials=("",) * n,
+            colors=np.ones((n, 4)),
+        ),
+        up_axis="Y",
+        meters_per_unit=1.0,
+        file="<figure>",
+        format="usda",
+    )
+    return split(scene)
+
+
+def test_an_upper_arm_with_a_forearm_of_its_own_is_not_cut_again() -> None:
+    """The arm already bends where its forearm meets it. Cutting the upper arm at
+    0.42 of its own length had put a second elbow in mid upper arm (a procedural
+    toy of benchmarks/quality_zoo.py, seed 17, whose halves of the upper arms then
+    joined the torso on one side and stayed a limb on the other)."""
+    rig = rig_model(_two_part_arms(forearm=6)).rig
+    assert "forearm" not in {kind for _c, kind, _n in rig.info["limbs"]}
+    model = rig.model
+    for upper, fore in ((4, 6), (5, 7)):
+        comps_u = np.flatnonzero(model.component_prim == upper)
+        comps_f = np.flatnonzero(model.component_prim == fore)
+        ju = np.unique(rig.component_joint[comps_u])
+        jf = np.unique(rig.component_joint[comps_f])
+        assert ju.size == 1 and jf.size == 1 and ju[0] != jf[0]
+        assert rig.joint_parents[jf[0]] == ju[0]  # the forearm hangs from the upper arm
+        assert (
+            rig.joint_parents[ju[0]]
+            == rig.component_joint[np.flatnonzero(model.component_prim == 2)[0]]
+        )
+    # the same upper arms without forearms are whole arms, and bend
+    alone = rig_model(_two_part_arms(forearm=0)).rig
+    assert sorted(kind for _c, kind, _n in alone.info["limbs"]).count("forearm") == 2

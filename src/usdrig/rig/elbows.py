@@ -81,6 +81,15 @@ ELBOW_MIN_ELONGATION: float = 2.2
 # facing axis at most 0.71: a part reaching forward is a gun barrel).
 ELBOW_MAX_RISE: float = 0.866
 ELBOW_MAX_FACING: float = 0.7071
+# An arm part continued along its axis by a joint of its own that reaches at
+# least this share of the part's length beyond its far end already bends
+# there: it is an upper arm, its forearm a part of its own. Forearm and hand
+# are 1.37 upper arms long, a hand 0.33 of the shoulder-to-wrist (Drillis and
+# Contini, as above); 2/3 lies between. "Along" is its own parts' longest
+# axis within 25 degrees of the arm's (cos 0.9): the KayKit weapons held in
+# the fist, 0.18 to 0.60 of the arm beyond its end, lie at 81 to 89 degrees.
+ELBOW_CONTINUED: float = 2.0 / 3.0
+ELBOW_CONTINUED_COS: float = 0.9
 
 
 @dataclass(frozen=True)
@@ -158,7 +167,10 @@ def find_elbows(rig: Rig, samples: Samples, graph: ContactGraph) -> ElbowSplit |
         if reaches_ground[j]:
             continue
         tris = order[starts[a] : starts[a + 1]]
-        forearm = _forearm(mesh, tris, rig.joint_positions[j], up, facing)
+        arm = _arm_axis(mesh, tris, rig.joint_positions[j], up, facing)
+        if arm is None or _bends_already(rig, j, arm, mesh, order, starts):
+            continue
+        forearm = _forearm(mesh, tris, arm)
         if forearm is None:
             continue
         upper = np.setdiff1d(tris, forearm)
@@ -200,27 +212,81 @@ class _Triangles:
         return float(np.linalg.norm(np.ptp(self.vertices(tris), axis=0)))
 
 
-def _forearm(
+@dataclass(frozen=True)
+class _Axis:
+    """An arm part's long axis, from its shoulder out."""
+
+    along: np.ndarray  # (3,) unit
+    mean: np.ndarray  # (3,) the part's vertex mean
+    start: float  # where the part starts along the axis (relative to mean)
+    length: float  # the part's extent along the axis
+
+
+def _principal(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Principal axes (columns) of points, and their extents along each."""
+    c = pts - pts.mean(axis=0)
+    _w, v = np.linalg.eigh(c.T @ c)
+    return v, np.ptp(c @ v, axis=0)
+
+
+def _arm_axis(
     mesh: _Triangles, tris: np.ndarray, pivot: np.ndarray, up: int, facing: int
-) -> np.ndarray | None:
-    """The triangles of one arm part beyond its elbow, or None when the part is no
-    arm to bend (too stubby, rising, or reaching forward). *pivot*: where the
-    arm's joint meets its parent, which marks the shoulder's end."""
+) -> _Axis | None:
+    """The long axis of one arm part, or None when the part is no arm to bend
+    (too stubby, rising, or reaching forward). *pivot*: where the arm's joint
+    meets its parent, which marks the shoulder's end."""
     pts = mesh.vertices(tris)
     if pts.shape[0] < 4:
         return None
-    c = pts - pts.mean(axis=0)
-    _w, v = np.linalg.eigh(c.T @ c)
-    ext = np.ptp(c @ v, axis=0)
+    v, ext = _principal(pts)
     rank = np.argsort(-ext, kind="stable")
     if ext[rank[1]] <= 0 or ext[rank[0]] < ELBOW_MIN_ELONGATION * ext[rank[1]]:
         return None
     along = v[:, rank[0]]
-    if float((pivot - pts.mean(axis=0)) @ along) > 0:
+    mean = pts.mean(axis=0)
+    if float((pivot - mean) @ along) > 0:
         along = -along  # from the shoulder out
     if along[up] > ELBOW_MAX_RISE or abs(along[facing]) > ELBOW_MAX_FACING:
         return None
-    t = c @ along
-    cut = float(t.min()) + ELBOW_AT * float(np.ptp(t))
-    centre = (mesh.centres(tris) - pts.mean(axis=0)) @ along
+    t = (pts - mean) @ along
+    return _Axis(along=along, mean=mean, start=float(t.min()), length=float(np.ptp(t)))
+
+
+def _bends_already(
+    rig: Rig, joint: int, arm: _Axis, mesh: _Triangles, order: np.ndarray, starts: np.ndarray
+) -> bool:
+    """Does a joint below *joint* continue its arm part along its axis, well past
+    its end (``ELBOW_CONTINUED``): a forearm of its own, the part an upper arm?"""
+    parents = rig.joint_parents
+    end = arm.start + arm.length
+    for k in np.flatnonzero(parents == joint).tolist():
+        own = np.flatnonzero(rig.component_joint == k)
+        if own.size == 0:
+            continue
+        pts = mesh.vertices(np.concatenate([order[starts[c] : starts[c + 1]] for c in own]))
+        if pts.shape[0] < 2:
+            continue
+        v, ext = _principal(pts)
+        if abs(float(v[:, int(np.argmax(ext))] @ arm.along)) < ELBOW_CONTINUED_COS:
+            continue
+        comps = np.flatnonzero(np.isin(rig.component_joint, _descendants(parents, k)))
+        reach = mesh.vertices(np.concatenate([order[starts[c] : starts[c + 1]] for c in comps]))
+        if float(((reach - arm.mean) @ arm.along).max()) - end >= ELBOW_CONTINUED * arm.length:
+            return True
+    return False
+
+
+def _descendants(parents: np.ndarray, k: int) -> np.ndarray:
+    """Joint *k* and every joint below it (joints are ordered parents first)."""
+    inside = np.zeros(parents.shape[0], bool)
+    inside[k] = True
+    for m in range(k + 1, parents.shape[0]):
+        inside[m] = inside[parents[m]]
+    return np.flatnonzero(inside)
+
+
+def _forearm(mesh: _Triangles, tris: np.ndarray, arm: _Axis) -> np.ndarray | None:
+    """The triangles of one arm part beyond its elbow (``ELBOW_AT`` of its length)."""
+    cut = arm.start + ELBOW_AT * arm.length
+    centre = (mesh.centres(tris) - arm.mean) @ arm.along
     return tris[centre >= cut]
