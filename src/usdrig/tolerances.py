@@ -110,6 +110,23 @@ NESTED_FRACTION: float = 0.25
 # merged Tank.glb's wheels (20 joints to 5; docs/rigging.md).
 LEAF_RATIO: float = 0.05
 
+# A limb cluster at least this many times as long as thick that another part
+# meets in the middle half of its length lies along that part; the joint tree
+# takes the edge at its end first (usdrig.rig.tree.build_tree's points).
+LIMB_ALONG_ELONGATION: float = 1.5
+# ...along a strip of its side: its samples in contact span at least this share
+# of its length (half: a ring round an arm sunk into a torso spans a thickness).
+LIMB_ALONG_SPAN: float = 0.5
+# A limb lying along the trunk hangs, and pivots at its root end, when its
+# axis rises at least this much (sine of 30 degrees); one lying sideways (a
+# tank's track along its hull) keeps its pivot.
+LIMB_ALONG_HANGING: float = 0.5
+# ...and one with no joint below it, at its higher end, when it hangs within 30
+# degrees of straight down (cosine 0.87): George's chest plates, leaves lying
+# aslant on its chest (0.66), had turned about their top corners and taken the
+# dance's arms.
+LIMB_ALONG_HANGING_LEAF: float = 0.866
+
 # Joint mapping (usdrig.motion.mapping): node-cost weights a1..a5 of position,
 # relative position along the branch, degree centrality, betweenness and area
 # share, from the paper (Bharaj et al. 2012, section 3.4: 10.0, 2.0, 0.2, 1.0, 0.5).

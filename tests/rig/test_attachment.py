@@ -14,7 +14,13 @@ from scipy.spatial.transform import Rotation
 from conftest import rigeval
 from usdrig import tolerances
 from usdrig.api import Options, rig
-from usdrig.rig.attachment import MeetingPairs, limit_rotations, meeting_pairs, opening
+from usdrig.rig.attachment import (
+    MeetingPairs,
+    held_at_its_end,
+    limit_rotations,
+    meeting_pairs,
+    opening,
+)
 
 TOL = 0.01
 
@@ -365,3 +371,42 @@ def test_normals_wound_inwards_are_turned_outwards() -> None:
     assert right is not None and wrong is not None
     np.testing.assert_array_equal(right.normal, wrong.normal)
     np.testing.assert_allclose(right.normal, np.tile([1.0, 0.0, 0.0], (right.normal.shape[0], 1)))
+
+
+def _hanging_arm() -> tuple[np.ndarray, MeetingPairs]:
+    """A box arm 0.5 thick hanging from y = 4.4 down to y = 2.2 against a torso's
+    side at x = 1: its surface samples, and meeting pairs down its inner face."""
+    rng = np.random.default_rng(3)
+    arm = rng.uniform([1.0, 2.2, -0.25], [1.5, 4.4, 0.25], (400, 3))
+    y = np.linspace(2.2, 4.4, 23)
+    inner = np.c_[np.full(23, 1.0), y, np.zeros(23)]
+    torso = inner - [0.001, 0.0, 0.0]
+    normal = np.tile([1.0, 0.0, 0.0], (23, 1))
+    return arm, MeetingPairs(inner, torso, np.full(23, 0.001), normal)
+
+
+def test_an_arm_hanging_along_the_torso_is_held_where_it_pivots() -> None:
+    arm, pairs = _hanging_arm()
+    top = held_at_its_end(pairs, np.array([1.0, 4.4, 0.0]), arm, contact=0.05)
+    assert top.child[:, 1].tolist() == [4.4]  # the pairs level with the pivot
+    assert top.normal is not None and top.normal.shape == (1, 3)
+    # it swings out from the torso 60 degrees, about its top: nothing holds it back
+    out = Rotation.from_rotvec([0.0, 0.0, np.radians(60.0)]).as_matrix()[None]
+    pivot = np.array([1.0, 4.4, 0.0])
+    _r, kept = limit_rotations(np.eye(3)[None], out, pivot, top, TOL)
+    assert kept[0] == pytest.approx(1.0)
+    # counted down the whole strip, the pairs below the pivot lift off and hold it
+    _r, kept_all = limit_rotations(np.eye(3)[None], out, pivot, pairs, TOL)
+    assert kept_all[0] < 0.2
+
+
+def test_pairs_of_a_limb_held_in_its_middle_or_by_a_ring_are_all_kept() -> None:
+    arm, pairs = _hanging_arm()
+    middle = held_at_its_end(pairs, np.array([1.0, 3.3, 0.0]), arm, contact=0.05)
+    assert middle.child.shape == pairs.child.shape
+    ring_pairs = ring()
+    cuff = np.random.default_rng(4).uniform([-0.1, -1.0, -0.1], [0.1, 0.0, 0.1], (300, 3))
+    assert held_at_its_end(ring_pairs, np.zeros(3), cuff, 0.05) is ring_pairs
+    # a stubby part is no limb lying along anything
+    stub = np.random.default_rng(5).uniform([1.0, 3.9, -0.25], [1.5, 4.4, 0.25], (300, 3))
+    assert held_at_its_end(pairs, np.array([1.0, 4.4, 0.0]), stub, 0.05) is pairs

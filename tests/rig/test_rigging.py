@@ -34,6 +34,9 @@ NO_COLLAPSE = replace(
     RigOptions(), high=Criteria(branch="", cycle=False, attach=0.0), prim_groups=False
 )
 
+# ...and no arm is cut at its elbow (usdrig.rig.elbows).
+STRAIGHT_ARMS = replace(NO_COLLAPSE, elbows=False)
+
 TRACTOR = "usd-mini-car-kit/assets/vehicles/tractor/asset/tractorFullAsset.usda"
 # (id, path under meshes/, component mode)
 SHARED = (
@@ -423,3 +426,54 @@ def test_an_arm_pressed_along_a_thigh_hangs_from_the_trunk() -> None:
         assert not ancestors(j) & leg_joints
     for j in leg_joints:
         assert not ancestors(j) & arm_joints
+
+
+def _hanging_arms(shoulders: bool) -> Model:
+    """A box figure (Y up, mirror plane x = 0) whose arms hang flush against its
+    torso's sides, from the torso's top down to its hips, with (*shoulders*) a
+    cube above each arm that both the arm and the torso's side touch."""
+    lo = [[-1, 2, -0.5], [0.2, 0, -0.3], [-0.8, 0, -0.3], [-0.6, 5, -0.5]]
+    hi = [[1, 5, 0.5], [0.8, 2, 0.3], [-0.2, 2, 0.3], [0.6, 6.2, 0.5]]
+    lo += [[1, 2.2, -0.25], [-1.5, 2.2, -0.25]]  # the arms, 2.2 long, 0.5 thick
+    hi += [[1.5, 4.4, 0.25], [-1, 4.4, 0.25]]
+    if shoulders:
+        lo += [[1, 4.4, -0.3], [-1.6, 4.4, -0.3]]
+        hi += [[1.6, 5.0, 0.3], [-1, 5.0, 0.3]]
+    return boxes(lo, hi)
+
+
+def test_an_arm_hangs_from_the_shoulder_at_its_end_not_the_torso_it_lies_along() -> None:
+    """Each arm touches the torso along its whole length and its shoulder only at
+    its top, so the maximum-contact tree had hung it from the torso, pivoting in
+    the middle of its side (the arm swung about its middle: a procedural toy of
+    benchmarks/quality_zoo.py, seed 20, whose arms then took the clip's spine)."""
+    rig = rig_model(_hanging_arms(shoulders=True), STRAIGHT_ARMS).rig
+    joint = rig.component_joint  # components are the boxes, in order
+    for arm, shoulder in ((4, 6), (5, 7)):
+        assert rig.joint_parents[joint[arm]] == joint[shoulder]
+        assert rig.joint_parents[joint[shoulder]] == joint[0]
+        assert rig.joint_positions[joint[arm]][1] == pytest.approx(4.4, abs=0.05)
+    # without the shoulders the arm's end meets nothing of its own: it hangs
+    # from the torso, as before, but held at its top
+    plain = rig_model(_hanging_arms(shoulders=False), STRAIGHT_ARMS).rig
+    for arm in (4, 5):
+        j = plain.component_joint[arm]
+        assert plain.joint_parents[j] == plain.component_joint[0]
+        assert plain.joint_positions[j][1] == pytest.approx(4.4, abs=0.05)
+        assert abs(plain.joint_positions[j][0]) == pytest.approx(1.0, abs=0.05)
+
+
+def test_a_limb_lying_along_the_trunk_pivots_at_the_end_away_from_its_children() -> None:
+    """A hanging arm whose hand hangs below it: the arm is held at its top, the
+    end away from the hand, and the hand where it meets the arm."""
+    lo = [[-1, 2, -0.5], [0.2, 0, -0.3], [-0.8, 0, -0.3], [-0.6, 5, -0.5]]
+    hi = [[1, 5, 0.5], [0.8, 2, 0.3], [-0.2, 2, 0.3], [0.6, 6.2, 0.5]]
+    # arms along the torso's sides, hands below them clear of the torso
+    lo += [[1, 2.0, -0.25], [-1.5, 2.0, -0.25], [1.1, 1.0, -0.2], [-1.4, 1.0, -0.2]]
+    hi += [[1.5, 4.8, 0.25], [-1, 4.8, 0.25], [1.4, 2.0, 0.2], [-1.1, 2.0, 0.2]]
+    rig = rig_model(boxes(lo, hi), STRAIGHT_ARMS).rig
+    joint = rig.component_joint
+    for arm, hand in ((4, 6), (5, 7)):
+        assert rig.joint_parents[joint[hand]] == joint[arm]
+        assert rig.joint_positions[joint[arm]][1] == pytest.approx(4.8, abs=0.05)
+        assert rig.joint_positions[joint[hand]][1] == pytest.approx(2.0, abs=0.05)

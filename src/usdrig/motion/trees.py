@@ -21,7 +21,7 @@ from usdrig.core.facing import FACINGS, default_facing, model_facing, model_to_c
 from usdrig.io.clip import Motion
 from usdrig.motion.frame import MotionFrame, frames_positions, joint_side
 from usdrig.motion.kinematics import rest_world_positions
-from usdrig.rig.attachment import MeetingPairs, meeting_pairs
+from usdrig.rig.attachment import MeetingPairs, held_at_its_end, meeting_pairs
 from usdrig.rig.rigged import Rig
 from usdrig.rig.sampling import Samples
 from usdrig.rig.symmetry import mirror_plane_scores
@@ -186,6 +186,13 @@ def rig_frame(
             contact,
             tolerances.ATTACHMENT_REACH * height,
             normals=samples.normals @ m.T,
+        )
+        pts_c = samples.points @ m.T
+        sample_joint = rig.component_joint[samples.component]
+        piv_c = rig.joint_positions @ m.T
+        meeting = tuple(
+            None if mp is None else held_at_its_end(mp, piv_c[j], pts_c[sample_joint == j], contact)
+            for j, mp in enumerate(meeting)
         )
     centre = np.array([(lo[0] + hi[0]) / 2, 0.0, (lo[2] + hi[2]) / 2])
     # Sides are taken from the mirror plane where the model has one across its

@@ -45,7 +45,7 @@ from scipy.spatial import cKDTree
 from usdrig import tolerances
 from usdrig.core.rotations import axis_angle_matrices, matrix_to_quaternion, mul33
 
-__all__ = ["MeetingPairs", "limit_rotations", "meeting_pairs", "opening"]
+__all__ = ["MeetingPairs", "held_at_its_end", "limit_rotations", "meeting_pairs", "opening"]
 
 # Share of the allowed angle a limited turn takes (see limit_rotations).
 _MARGIN = 0.98
@@ -117,6 +117,47 @@ def meeting_pairs(
             nq = outward[p][i[keep]]
         out.append(MeetingPairs(c[keep], points[mine[p]][i[keep]], d[keep], nq))
     return tuple(out)
+
+
+def held_at_its_end(
+    pairs: MeetingPairs, pivot: np.ndarray, points: np.ndarray, contact: float
+) -> MeetingPairs:
+    """The pairs that hold a limb lying along its parent where it is held.
+
+    A limb at least ``LIMB_ALONG_ELONGATION`` times as long as thick
+    (*points*: its surface samples), whose meeting pairs run along a strip of
+    at least ``LIMB_ALONG_SPAN`` of its length and whose *pivot* is at an end
+    of it (outside the middle half: the rig held it at its end,
+    :func:`usdrig.rig.tree.build_tree`), rests against its parent along the
+    strip and is held only at the pivot: an arm hanging flush against a
+    torso's side lifts off it as it swings out, as an arm does from a body.
+    Its pairs level with the pivot along the limb (within *contact*, the
+    contact distance, or the nearest if none is) are kept: the line across
+    its side at its end, on which a swing out turns and along which a swing
+    forward slides. Any other joint's pairs are returned as they are.
+    Counted along the whole strip, they had held a toy's arm, swinging out
+    from its top, 74 degrees short of the kick's guard.
+    """
+    if points.shape[0] < 4 or pairs.child.shape[0] < 2:
+        return pairs
+    mean = points.mean(axis=0)
+    c = points - mean
+    _w, v = np.linalg.eigh(c.T @ c)
+    t = c @ v
+    ext = np.ptp(t, axis=0)
+    if ext[1] <= 0 or ext[2] < tolerances.LIMB_ALONG_ELONGATION * ext[1]:
+        return pairs
+    axis, lo = v[:, 2], float(t[:, 2].min())
+    tp = (pairs.child - mean) @ axis
+    if float(np.ptp(tp)) < tolerances.LIMB_ALONG_SPAN * ext[2]:
+        return pairs  # a ring round one place of the limb: it is held there
+    at = float((pivot - mean) @ axis)
+    if 0.25 <= (at - lo) / ext[2] <= 0.75:
+        return pairs  # held in its middle: every pair holds it
+    off = np.abs(tp - at)
+    keep = np.flatnonzero(off <= max(contact, float(off.min())))
+    normal = None if pairs.normal is None else pairs.normal[keep]
+    return MeetingPairs(pairs.child[keep], pairs.parent[keep], pairs.rest[keep], normal)
 
 
 def opening(rotations: np.ndarray, pivot: np.ndarray, pairs: MeetingPairs) -> np.ndarray:

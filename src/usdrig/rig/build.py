@@ -294,6 +294,9 @@ def _rig_parts(
         masks,
         _cut_pairs(high.labels, cut_apart),
         legs,
+        (samples.points, samples.component),
+        up,
+        graph.epsilon_abs,
     )
     # Joint k is cluster tree.order[k]; every component follows its cluster's joint.
     joint_of_cluster = np.empty(high.n_clusters, np.int64)

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import breadth_first_order, minimum_spanning_tree, shortest_path
+from scipy.spatial import cKDTree
 
 from usdrig import tolerances
 from usdrig.rig.symmetry import CENTRE, SIDE_A, SIDE_B
@@ -97,6 +98,9 @@ def build_tree(
     sides: np.ndarray | None = None,
     cuts: list[tuple[int, int]] | None = None,
     legs: np.ndarray | None = None,
+    points: tuple[np.ndarray, np.ndarray] | None = None,
+    up: int | None = None,
+    contact: float = 0.0,
 ) -> JointTree:
     """Root, spanning tree and pivots of a clustering.
 
@@ -136,6 +140,34 @@ def build_tree(
         one from the other (a toy's box arm pressed along its thigh, whose
         contact is its largest, had carried the whole leg). A part touching
         only a leg (a holster, a knee pad) still hangs from it.
+    points : ((S, 3) surface samples, (S,) component of each), optional
+        With *sides*: an edge between the trunk (a cluster on the plane) and
+        a limb cluster (off it, at least ``LIMB_ALONG_ELONGATION`` times as
+        long as thick) that it meets in the middle half of the limb's
+        length, along a strip of its side (:class:`_Along`), joins the tree
+        after every edge but those across the plane, as an arm's edge with a
+        leg, when the limb's end meets a root piece of its own side: a
+        cluster off the plane that touches the trunk and is not elongated
+        itself (a shoulder ball). A limb hangs from the part at
+        its end, not from one it lies along: a toy's arm hanging flush
+        against its torso's side below a shoulder ball touches the torso
+        most, and had swung about its middle. Where the limb's end meets
+        the trunk itself (a block arm under a head) nothing changes.
+    up : int, optional
+        The up axis' index. With *points*, a limb cluster that hangs along
+        the trunk it hangs from (lies along it, its axis rising at least
+        ``LIMB_ALONG_HANGING``) pivots at its root end instead of the middle
+        of the contact: the end away from the joints below it, or without
+        any, when it hangs within 30 degrees of straight down
+        (``LIMB_ALONG_HANGING_LEAF``), its higher end; where it meets the
+        trunk's extent along it. A box arm hanging flush
+        against a torso had turned about its middle, its top swinging into
+        the torso as its bottom swung out; held at the top it swings as a
+        pendulum, as a shoulder holds an arm.
+    contact : float
+        The contact distance (model units) that tells which samples of a
+        limb touch a part: a limb lies along a part when those samples span
+        at least ``LIMB_ALONG_SPAN`` of its length (:class:`_Along`).
     """
     c = labels.shape[0]
     ends = node_centres[node_edges]
@@ -175,6 +207,11 @@ def build_tree(
         off = (sides & CENTRE) == 0
         arm_leg = off[ca] & off[cb] & (legs[ca] != legs[cb])
         cost = cost + np.where(arm_leg, wsum.max() + 1.0, 0.0)
+    along = None
+    if points is not None and sides is not None and sides.any():
+        along = _Along(_limb_axes(labels, points, (sides & CENTRE) == 0), labels, points, contact)
+        late = _lies_along(ca, cb, meet, along, sides)
+        cost = cost + np.where(late, wsum.max() + 1.0, 0.0)
     if cuts:
         ends = np.array(cuts, np.int64).reshape(-1, 2)
         keys = np.minimum(ends[:, 0], ends[:, 1]) * n_clusters + np.maximum(ends[:, 0], ends[:, 1])
@@ -200,7 +237,159 @@ def build_tree(
     for k in range(1, n_clusters):
         u, v = int(order[k]), int(order[parents[k]])
         pivots[k] = meet[lookup[(min(u, v), max(u, v))]]
+    if along is not None and along.axes and up is not None:
+        pivots = _held_at_the_end(pivots, order, parents, along, (sides & CENTRE) != 0, up)
     return JointTree(order.astype(np.int64), parents.astype(np.int64), pivots, root_node)
+
+
+@dataclass(frozen=True)
+class _Axis:
+    """A limb cluster's long axis: its samples' mean, the unit axis, and the
+    samples' extent along it (from the mean)."""
+
+    mean: np.ndarray
+    axis: np.ndarray
+    lo: float
+    hi: float
+
+    def at(self, x: np.ndarray) -> np.ndarray:
+        """Where points lie along the axis: 0 at one end of the cluster, 1 at the other."""
+        return ((x - self.mean) @ self.axis - self.lo) / (self.hi - self.lo)
+
+
+def _limb_axes(
+    labels: np.ndarray, points: tuple[np.ndarray, np.ndarray], off: np.ndarray
+) -> dict[int, _Axis]:
+    """The long axis of every cluster off the plane (*off*) at least
+    ``LIMB_ALONG_ELONGATION`` times as long as thick."""
+    pts, comp = points
+    cl = labels[comp]
+    out = {}
+    for k in np.flatnonzero(off).tolist():
+        p = pts[cl == k]
+        if p.shape[0] < 4:
+            continue
+        mean = p.mean(axis=0)
+        c = p - mean
+        _w, v = np.linalg.eigh(c.T @ c)
+        t = c @ v
+        ext = np.ptp(t, axis=0)
+        if ext[1] <= 0 or ext[2] < tolerances.LIMB_ALONG_ELONGATION * ext[1]:
+            continue
+        out[k] = _Axis(mean, v[:, 2], float(t[:, 2].min()), float(t[:, 2].max()))
+    return out
+
+
+def _middle(x: float) -> bool:
+    """In the middle half of a limb's length (see :meth:`_Axis.at`)."""
+    return 0.25 <= x <= 0.75
+
+
+class _Along:
+    """Which limb clusters lie along which others: the limb's samples within
+    the contact distance of the other's span at least ``LIMB_ALONG_SPAN`` of
+    the limb's length (a strip down its side), rather than a ring round one
+    place of it (an arm sunk into a torso's side, a leg into a pelvis)."""
+
+    def __init__(
+        self,
+        axes: dict[int, _Axis],
+        labels: np.ndarray,
+        points: tuple[np.ndarray, np.ndarray],
+        contact: float,
+    ) -> None:
+        self.axes = axes
+        self.pts, comp = points
+        self.cl = labels[comp]
+        self.contact = contact
+        self._trees: dict[int, cKDTree] = {}
+        self._spans: dict[tuple[int, int], float] = {}
+
+    def lies_along(self, limb: int, other: int, meet: np.ndarray) -> bool:
+        """*limb* (a key of the axes) meets *other* in the middle half of its
+        length, along a strip."""
+        ax = self.axes[limb]
+        if not _middle(float(ax.at(meet))):
+            return False
+        key = (limb, other)
+        if key not in self._spans:
+            if other not in self._trees:
+                self._trees[other] = cKDTree(self.pts[self.cl == other])
+            mine = self.pts[self.cl == limb]
+            d, _i = self._trees[other].query(mine, distance_upper_bound=self.contact)
+            near = mine[np.isfinite(d)]
+            t = (near - ax.mean) @ ax.axis
+            self._spans[key] = float(np.ptp(t)) / (ax.hi - ax.lo) if near.shape[0] else 0.0
+        return self._spans[key] >= tolerances.LIMB_ALONG_SPAN
+
+
+def _lies_along(
+    ca: np.ndarray, cb: np.ndarray, meet: np.ndarray, along: _Along, sides: np.ndarray
+) -> np.ndarray:
+    """(edges,) bool: the edges between the trunk and a limb cluster that lies
+    along it while its end meets a better root for it (see :func:`build_tree`'s
+    *points*)."""
+    axes = along.axes
+    central = (sides & CENTRE) != 0
+    n = sides.shape[0]
+    # A limb's root piece: off the plane, touching the trunk, and no longer
+    # than thick (a shoulder ball; a gun's back piece on its mount is long).
+    elongated = np.zeros(n, bool)
+    elongated[list(axes)] = True
+    root_piece = np.zeros(n, bool)
+    for k, o in ((ca, cb), (cb, ca)):
+        root_piece[k[~central[k] & central[o] & ~elongated[k]]] = True
+    out = np.zeros(ca.shape[0], bool)
+    for k, o in ((ca, cb), (cb, ca)):
+        # edges to the trunk in the middle of limb cluster k...
+        for e in np.flatnonzero(elongated[k] & central[o]).tolist():
+            kk = int(k[e])
+            if not along.lies_along(kk, int(o[e]), meet[e]):
+                continue
+            # ...when k's end meets a root piece of its own side
+            for f in np.flatnonzero((ca == kk) | (cb == kk)).tolist():
+                other = int(cb[f]) if int(ca[f]) == kk else int(ca[f])
+                if (
+                    root_piece[other]
+                    and sides[other] == sides[kk]
+                    and not _middle(float(axes[kk].at(meet[f])))
+                ):
+                    out[e] = True
+    return out
+
+
+def _held_at_the_end(
+    pivots: np.ndarray,
+    order: np.ndarray,
+    parents: np.ndarray,
+    along: _Along,
+    central: np.ndarray,
+    up: int,
+) -> np.ndarray:
+    """*pivots* with every limb that lies along the trunk pivoting at its root end
+    (see :func:`build_tree`'s *up*)."""
+    out = pivots.copy()
+    for j in range(1, order.shape[0]):
+        u, v = int(order[j]), int(order[parents[j]])
+        ax = along.axes.get(u)
+        if ax is None or not central[v] or not along.lies_along(u, v, pivots[j]):
+            continue
+        if abs(ax.axis[up]) < tolerances.LIMB_ALONG_HANGING:
+            continue  # it lies sideways along the trunk: no end holds it
+        x = float(ax.at(pivots[j]))
+        kids = np.flatnonzero(parents == j)
+        if kids.size:
+            # the end away from the joints below it ("top": the axis' far end)
+            top = float(ax.at(pivots[kids]).mean()) < x
+        elif abs(ax.axis[up]) >= tolerances.LIMB_ALONG_HANGING_LEAF:
+            top = bool(ax.axis[up] > 0)  # the higher end
+        else:
+            continue  # a plate lying aslant on the trunk: no end holds it
+        tp = (along.pts[along.cl == v] - ax.mean) @ ax.axis  # the parent's extent along the limb
+        end = min(ax.hi, float(tp.max())) if top else max(ax.lo, float(tp.min()))
+        t_now = float((pivots[j] - ax.mean) @ ax.axis)
+        out[j] = pivots[j] + (end - t_now) * ax.axis
+    return out
 
 
 def _weighted_centroid(labels, centres, areas, k) -> np.ndarray:
