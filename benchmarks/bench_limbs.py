@@ -95,9 +95,14 @@ def figure(
         (torso, (0, 0.02, 0)),
         (box(2, 6, y0 + 8, y0 + 11), (0, 0.04, 0)),  # head
     ]
+    return voxel_model([(vox, np.asarray(shift) + np.asarray(offset)) for vox, shift in regions])
+
+
+def voxel_model(regions: list[tuple[set, object]]) -> Model:
+    """A model of voxel regions, each (voxels, shift) a prim and a welded part of its own."""
     points, tris, prim = [], [], []
     for k, (vox, shift) in enumerate(regions):
-        p, t = voxel_surface(vox, np.asarray(shift) + np.asarray(offset))
+        p, t = voxel_surface(vox, shift)
         tris.append(t + sum(len(q) for q in points))
         points.append(p)
         prim.append(np.full(len(t), k, np.int64))

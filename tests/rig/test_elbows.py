@@ -192,37 +192,14 @@ def _two_part_arms(forearm: int) -> object:
     thick (3 times as long as thick) and, with *forearm* > 0, a forearm of that
     many voxels continuing it outwards, each a part of its own; legs, torso and
     head of their own too. Its mirror plane is x = 4."""
-    from usdrig.io.scene import PrimInfo, Scene
-
     bench = load_benchmark("bench_limbs")
     box = bench.box
     regions = [box(1, 3, 0, 8), box(5, 7, 0, 8), box(1, 7, 8, 16), box(2, 6, 16, 19)]
     regions += [box(7, 13, 13, 15), box(-5, 1, 13, 15)]  # upper arms
     if forearm:
         regions += [box(13, 13 + forearm, 13, 15), box(1 - 6 - forearm, -5, 13, 15)]
-    points, tris, prim = [], [], []
-    for k, vox in enumerate(regions):
-        # each region apart from the next by a hair
-        p, t = bench.voxel_surface(vox, (0.0, 0.02 * k, 0.0))
-        tris.append(t + sum(len(q) for q in points))
-        points.append(p)
-        prim.append(np.full(len(t), k, np.int64))
-    n = len(regions)
-    scene = Scene(
-        points=np.concatenate(points),
-        triangles=np.concatenate(tris),
-        tri_prim=np.concatenate(prim),
-        prims=PrimInfo(
-            paths=tuple(f"/figure/part{k}" for k in range(n)),
-            materials=("",) * n,
-            colors=np.ones((n, 4)),
-        ),
-        up_axis="Y",
-        meters_per_unit=1.0,
-        file="<figure>",
-        format="usda",
-    )
-    return split(scene)
+    # each region apart from the next by a hair
+    return bench.voxel_model([(vox, (0.0, 0.02 * k, 0.0)) for k, vox in enumerate(regions)])
 
 
 def test_an_upper_arm_with_a_forearm_of_its_own_is_not_cut_again() -> None:

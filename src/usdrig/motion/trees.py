@@ -18,6 +18,7 @@ import numpy as np
 
 from usdrig import tolerances
 from usdrig.core.facing import FACINGS, default_facing, model_facing, model_to_canonical
+from usdrig.core.shape import principal_extents
 from usdrig.io.clip import Motion
 from usdrig.motion.frame import MotionFrame, frames_positions, joint_side
 from usdrig.motion.kinematics import rest_world_positions
@@ -347,9 +348,7 @@ def subtree_elongation(parents: np.ndarray, support: tuple[np.ndarray, ...]) -> 
     for j, pts in enumerate(_subtree_support(parents, support)):
         if pts.shape[0] < 4:
             continue
-        c = pts - pts.mean(axis=0)
-        _w, v = np.linalg.eigh(c.T @ c)
-        ext = np.ptp(c @ v, axis=0)
+        _mean, _v, ext = principal_extents(pts)
         if ext.min() > 0:
             out[j] = float(ext.max() / ext.min())
         else:

@@ -44,6 +44,7 @@ from scipy.spatial import cKDTree
 
 from usdrig import tolerances
 from usdrig.core.rotations import axis_angle_matrices, matrix_to_quaternion, mul33
+from usdrig.core.shape import principal_extents
 
 __all__ = ["MeetingPairs", "held_at_its_end", "limit_rotations", "meeting_pairs", "opening"]
 
@@ -140,14 +141,11 @@ def held_at_its_end(
     """
     if points.shape[0] < 4 or pairs.child.shape[0] < 2:
         return pairs
-    mean = points.mean(axis=0)
-    c = points - mean
-    _w, v = np.linalg.eigh(c.T @ c)
-    t = c @ v
-    ext = np.ptp(t, axis=0)
+    mean, v, ext = principal_extents(points)
     if ext[1] <= 0 or ext[2] < tolerances.LIMB_ALONG_ELONGATION * ext[1]:
         return pairs
-    axis, lo = v[:, 2], float(t[:, 2].min())
+    axis = v[:, 2]
+    lo = float(((points - mean) @ axis).min())
     tp = (pairs.child - mean) @ axis
     if float(np.ptp(tp)) < tolerances.LIMB_ALONG_SPAN * ext[2]:
         return pairs  # a ring round one place of the limb: it is held there

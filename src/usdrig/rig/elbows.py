@@ -61,6 +61,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from usdrig import tolerances
+from usdrig.core.shape import principal_extents
 from usdrig.rig.components import Model
 from usdrig.rig.contact import CONTACT, ContactGraph
 from usdrig.rig.limbs import cut_out
@@ -222,13 +223,6 @@ class _Axis:
     length: float  # the part's extent along the axis
 
 
-def _principal(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Principal axes (columns) of points, and their extents along each."""
-    c = pts - pts.mean(axis=0)
-    _w, v = np.linalg.eigh(c.T @ c)
-    return v, np.ptp(c @ v, axis=0)
-
-
 def _arm_axis(
     mesh: _Triangles, tris: np.ndarray, pivot: np.ndarray, up: int, facing: int
 ) -> _Axis | None:
@@ -238,12 +232,11 @@ def _arm_axis(
     pts = mesh.vertices(tris)
     if pts.shape[0] < 4:
         return None
-    v, ext = _principal(pts)
+    mean, v, ext = principal_extents(pts)
     rank = np.argsort(-ext, kind="stable")
     if ext[rank[1]] <= 0 or ext[rank[0]] < ELBOW_MIN_ELONGATION * ext[rank[1]]:
         return None
     along = v[:, rank[0]]
-    mean = pts.mean(axis=0)
     if float((pivot - mean) @ along) > 0:
         along = -along  # from the shoulder out
     if along[up] > ELBOW_MAX_RISE or abs(along[facing]) > ELBOW_MAX_FACING:
@@ -266,7 +259,7 @@ def _bends_already(
         pts = mesh.vertices(np.concatenate([order[starts[c] : starts[c + 1]] for c in own]))
         if pts.shape[0] < 2:
             continue
-        v, ext = _principal(pts)
+        _mean, v, ext = principal_extents(pts)
         if abs(float(v[:, int(np.argmax(ext))] @ arm.along)) < ELBOW_CONTINUED_COS:
             continue
         comps = np.flatnonzero(np.isin(rig.component_joint, _descendants(parents, k)))

@@ -22,6 +22,7 @@ from scipy.sparse.csgraph import breadth_first_order, minimum_spanning_tree, sho
 from scipy.spatial import cKDTree
 
 from usdrig import tolerances
+from usdrig.core.shape import principal_extents
 from usdrig.rig.symmetry import CENTRE, SIDE_A, SIDE_B
 
 
@@ -269,14 +270,11 @@ def _limb_axes(
         p = pts[cl == k]
         if p.shape[0] < 4:
             continue
-        mean = p.mean(axis=0)
-        c = p - mean
-        _w, v = np.linalg.eigh(c.T @ c)
-        t = c @ v
-        ext = np.ptp(t, axis=0)
+        mean, v, ext = principal_extents(p)
         if ext[1] <= 0 or ext[2] < tolerances.LIMB_ALONG_ELONGATION * ext[1]:
             continue
-        out[k] = _Axis(mean, v[:, 2], float(t[:, 2].min()), float(t[:, 2].max()))
+        t = (p - mean) @ v[:, 2]
+        out[k] = _Axis(mean, v[:, 2], float(t.min()), float(t.max()))
     return out
 
 
