@@ -224,3 +224,18 @@ def test_an_upper_arm_with_a_forearm_of_its_own_is_not_cut_again() -> None:
     # the same upper arms without forearms are whole arms, and bend
     alone = rig_model(_two_part_arms(forearm=0)).rig
     assert sorted(kind for _c, kind, _n in alone.info["limbs"]).count("forearm") == 2
+
+
+def test_a_box_arm_of_twelve_triangles_has_no_elbow_to_bend_at() -> None:
+    """Each long face of a box arm is two triangles from shoulder to hand: cut at
+    the elbow they would stretch across it as it bends (the Kenney blocky
+    character's arms bent as fans of spikes). The same arms built of voxels,
+    with corners all along them, bend."""
+    lo = [[-1, 2, -0.5], [0.2, 0, -0.3], [-0.8, 0, -0.3], [-0.6, 5, -0.5]]
+    hi = [[1, 5, 0.5], [0.8, 2, 0.3], [-0.2, 2, 0.3], [0.6, 6.2, 0.5]]
+    lo += [[1, 4.2, -0.25], [-3, 4.2, -0.25]]  # T-posed arms 2 long, 0.5 thick
+    hi += [[3, 4.7, 0.25], [-1, 4.7, 0.25]]
+    boxes = load_benchmark("bench_contact").boxes_model(np.array(lo, float), np.array(hi, float))
+    rig = rig_model(boxes).rig
+    assert "forearm" not in {kind for _c, kind, _n in rig.info["limbs"]}
+    assert "forearm" in {kind for _c, kind, _n in rig_model(figure(arm=7)).rig.info["limbs"]}

@@ -345,13 +345,14 @@ def test_mirror_twins_get_mirrored_joints(shared_data: Path, model: str) -> None
     assert pairs >= 3
 
 
-def test_a_box_character_gets_legs_arms_and_elbows(shared_data, tmp_path) -> None:
+def test_a_box_character_gets_legs_and_arms_held_at_their_tops(shared_data, tmp_path) -> None:
     """Kenney blocky character-a: six closed boxes pressed face to face. Welded
     across its nodes its legs had been one part; apart, its box arms had joined
-    the legs they hang against (the branch criterion), the legs had hung from each
-    other and the elbow cut's forearms from the torso. Now the torso carries two
-    legs, two arms (each forearm on its upper arm) and the head, and the main job
-    drives them as the clip's legs, arms, forearms and neck."""
+    the legs they hang against (the branch criterion) and the legs had hung from
+    each other. Now the torso carries two legs, two arms and the head, and the
+    main job drives them as the clip's legs, arms and neck. Its box arms, twelve
+    triangles each, are not cut at the elbow (the cut had stretched them into
+    spikes), and hanging along the torso they pivot at their tops."""
     from usdrig.api import rig
 
     model = shared_data / "meshes" / "kenney-blocky" / "character-a.glb"
@@ -359,7 +360,7 @@ def test_a_box_character_gets_legs_arms_and_elbows(shared_data, tmp_path) -> Non
     r = details.rig
     names = [n.rsplit("/", 1)[-1] for n in r.joint_names]
     parent = {names[k]: names[p] if p >= 0 else None for k, p in enumerate(r.joint_parents)}
-    # the glTF node each joint's boxes came from (the arms cut in two)
+    # the glTF node each joint's box came from
     node = {
         names[int(j)]: src.split(":")[1].split("/")[0]
         for j, src in zip(r.component_joint, r.model.component_source, strict=True)
@@ -368,10 +369,19 @@ def test_a_box_character_gets_legs_arms_and_elbows(shared_data, tmp_path) -> Non
     assert parent[torso] is None  # the root
     for limb in ("leg_left", "leg_right", "arm_left", "arm_right", "head"):
         assert parent[limb] == torso, (limb, parent)
-    assert parent["arm_left_1"] == "arm_left" and parent["arm_right_1"] == "arm_right"
-    assert node["leg_left"] == "leg-left" and node["arm_left_1"] == "arm-left"
-    # every box (and each half of an arm) its own joint
-    assert len(set(r.component_joint.tolist())) == r.model.n_components == 8
+    assert node["leg_left"] == "leg-left" and node["arm_left"] == "arm-left"
+    assert "forearm" not in {kind for _c, kind, _n in r.info["limbs"]}
+    # every box its own joint
+    assert len(set(r.component_joint.tolist())) == r.model.n_components == 6
+    for arm in ("arm_left", "arm_right"):
+        comp = np.flatnonzero(r.component_joint == names.index(arm))
+        box = r.model.scene.points[
+            np.unique(r.model.scene.triangles[np.isin(r.model.tri_component, comp)])
+        ]
+        top = box[:, 1].max()
+        assert r.joint_positions[names.index(arm)][1] == pytest.approx(
+            top, abs=0.05 * np.ptp(box[:, 1])
+        )
     clip = shared_data / "motion" / "clips" / "cmu_12_01_walk.bvh"
     res = rig(model, clip, output=tmp_path / "walk.usdc")
     got = {
@@ -379,8 +389,7 @@ def test_a_box_character_gets_legs_arms_and_elbows(shared_data, tmp_path) -> Non
         for n, s in zip(res.animated.rig.joint_names, res.mapping.source_names, strict=True)
     }
     assert (got["leg_left"], got["leg_right"]) == ("LeftUpLeg", "RightUpLeg"), got
-    assert (got["arm_left"], got["arm_left_1"]) == ("LeftArm", "LeftForeArm"), got
-    assert (got["arm_right"], got["arm_right_1"]) == ("RightArm", "RightForeArm"), got
+    assert (got["arm_left"], got["arm_right"]) == ("LeftArm", "RightArm"), got
 
 
 def test_an_arm_pressed_along_a_thigh_hangs_from_the_trunk() -> None:

@@ -90,6 +90,16 @@ ELBOW_MAX_FACING: float = 0.7071
 # axis within 25 degrees of the arm's (cos 0.9): the KayKit weapons held in
 # the fist, 0.18 to 0.60 of the arm beyond its end, lie at 81 to 89 degrees.
 ELBOW_CONTINUED: float = 2.0 / 3.0
+# The triangles the elbow cuts across, the median of them, reach at most this
+# share of the arm's length along it: the writer keeps each seam point on one
+# side, so the triangles across the cut stretch as the elbow bends. A box arm
+# of twelve triangles, each long face two triangles from shoulder to hand
+# (1.0: the Kenney blocky character's, the zoo's), has no elbow to bend at and
+# bent as a fan of spikes. The five shared models whose arms bend measure
+# 0.046 (the KayKit Knight), 0.083 to 0.09 (the Quaternius character, the
+# Soldier, the Barbarian) and 0.243 (Medieval's sleeve); half the arm lies
+# between them and the box.
+ELBOW_MAX_SEAM: float = 0.5
 ELBOW_CONTINUED_COS: float = 0.9
 
 
@@ -279,7 +289,13 @@ def _descendants(parents: np.ndarray, k: int) -> np.ndarray:
 
 
 def _forearm(mesh: _Triangles, tris: np.ndarray, arm: _Axis) -> np.ndarray | None:
-    """The triangles of one arm part beyond its elbow (``ELBOW_AT`` of its length)."""
+    """The triangles of one arm part beyond its elbow (``ELBOW_AT`` of its length),
+    or None when the mesh has no seam there to bend at (``ELBOW_MAX_SEAM``)."""
     cut = arm.start + ELBOW_AT * arm.length
-    centre = (mesh.centres(tris) - arm.mean) @ arm.along
+    corners = (mesh.points[mesh.triangles[tris]] - arm.mean) @ arm.along  # (T, 3)
+    lo, hi = corners.min(axis=1), corners.max(axis=1)
+    across = (lo < cut) & (hi > cut)
+    if across.any() and float(np.median(hi[across] - lo[across])) > ELBOW_MAX_SEAM * arm.length:
+        return None
+    centre = corners.mean(axis=1)
     return tris[centre >= cut]
