@@ -117,12 +117,12 @@ LIMB_ALONG_ELONGATION: float = 1.5
 # ...along a strip of its side: its samples in contact span at least this share
 # of its length (half: a ring round an arm sunk into a torso spans a thickness).
 LIMB_ALONG_SPAN: float = 0.5
-# A limb lying along the trunk hangs, and pivots at its root end, when its
+# A limb lying along the trunk hangs, and pivots at its higher end, when its
 # axis rises at least this much (sine of 30 degrees); one lying sideways (a
 # tank's track along its hull) keeps its pivot.
 LIMB_ALONG_HANGING: float = 0.5
-# ...and one with no joint below it, at its higher end, when it hangs within 30
-# degrees of straight down (cosine 0.87): George's chest plates, leaves lying
+# ...and one with no joint below it only when it hangs within 30 degrees of
+# straight down (cosine 0.87): George's chest plates, leaves lying
 # aslant on its chest (0.66), had turned about their top corners and taken the
 # dance's arms.
 LIMB_ALONG_HANGING_LEAF: float = 0.866

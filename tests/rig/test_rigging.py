@@ -472,9 +472,9 @@ def test_an_arm_hangs_from_the_shoulder_at_its_end_not_the_torso_it_lies_along()
         assert abs(plain.joint_positions[j][0]) == pytest.approx(1.0, abs=0.05)
 
 
-def test_a_limb_lying_along_the_trunk_pivots_at_the_end_away_from_its_children() -> None:
-    """A hanging arm whose hand hangs below it: the arm is held at its top, the
-    end away from the hand, and the hand where it meets the arm."""
+def test_a_limb_lying_along_the_trunk_pivots_at_its_higher_end() -> None:
+    """A hanging arm whose hand hangs below it: the arm is held at its top and
+    the hand where it meets the arm."""
     lo = [[-1, 2, -0.5], [0.2, 0, -0.3], [-0.8, 0, -0.3], [-0.6, 5, -0.5]]
     hi = [[1, 5, 0.5], [0.8, 2, 0.3], [-0.2, 2, 0.3], [0.6, 6.2, 0.5]]
     # arms along the torso's sides, hands below them clear of the torso

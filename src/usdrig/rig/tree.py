@@ -149,22 +149,24 @@ def build_tree(
         after every edge but those across the plane, as an arm's edge with a
         leg, when the limb's end meets a root piece of its own side: a
         cluster off the plane that touches the trunk and is not elongated
-        itself (a shoulder ball). A limb hangs from the part at
-        its end, not from one it lies along: a toy's arm hanging flush
-        against its torso's side below a shoulder ball touches the torso
-        most, and had swung about its middle. Where the limb's end meets
-        the trunk itself (a block arm under a head) nothing changes.
+        itself (a shoulder ball). Then so do the limb's other edges to the
+        trunk (a belt its lower end rests on). A limb hangs from the part at its end,
+        not from one it lies along: a toy's arm hanging flush against its
+        torso's side below a shoulder ball touches the torso most, and had
+        swung about its middle. Where the limb's end meets the trunk itself
+        (a block arm under a head) nothing changes.
     up : int, optional
         The up axis' index. With *points*, a limb cluster that hangs along
         the trunk it hangs from (lies along it, its axis rising at least
-        ``LIMB_ALONG_HANGING``) pivots at its root end instead of the middle
-        of the contact: the end away from the joints below it, or without
-        any, when it hangs within 30 degrees of straight down
-        (``LIMB_ALONG_HANGING_LEAF``), its higher end; where it meets the
-        trunk's extent along it. A box arm hanging flush
-        against a torso had turned about its middle, its top swinging into
-        the torso as its bottom swung out; held at the top it swings as a
-        pendulum, as a shoulder holds an arm.
+        ``LIMB_ALONG_HANGING``; a leaf, with no joint below it, within 30
+        degrees of straight down, ``LIMB_ALONG_HANGING_LEAF``) pivots at its
+        higher end instead of the middle of the contact, where it meets the
+        trunk's extent along it. (The end away from the joints below it is
+        no surer: a weapon lying along a hanging arm pivots half way down
+        it, and a shoulder ball can hang from its arm.) A box arm hanging flush against a torso had
+        turned about its middle, its top swinging into the torso as its
+        bottom swung out; held at the top it swings as a pendulum, as a
+        shoulder holds an arm.
     contact : float
         The contact distance (model units) that tells which samples of a
         limb touch a part: a limb lies along a part when those samples span
@@ -265,9 +267,11 @@ def _limb_axes(
     ``LIMB_ALONG_ELONGATION`` times as long as thick."""
     pts, comp = points
     cl = labels[comp]
+    order = np.argsort(cl, kind="stable")
+    bounds = np.searchsorted(cl[order], np.arange(off.shape[0] + 1))
     out = {}
     for k in np.flatnonzero(off).tolist():
-        p = pts[cl == k]
+        p = pts[order[bounds[k] : bounds[k + 1]]]
         if p.shape[0] < 4:
             continue
         mean, v, ext = principal_extents(p)
@@ -344,15 +348,20 @@ def _lies_along(
             kk = int(k[e])
             if not along.lies_along(kk, int(o[e]), meet[e]):
                 continue
-            # ...when k's end meets a root piece of its own side
-            for f in np.flatnonzero((ca == kk) | (cb == kk)).tolist():
+            # ...when k's end meets a root piece of its own side: then every
+            # edge of k to the trunk joins late (a belt its lower end rests on
+            # is no better parent than the torso)
+            mine = np.flatnonzero((ca == kk) | (cb == kk))
+            for f in mine.tolist():
                 other = int(cb[f]) if int(ca[f]) == kk else int(ca[f])
                 if (
                     root_piece[other]
                     and sides[other] == sides[kk]
                     and not _middle(float(axes[kk].at(meet[f])))
                 ):
-                    out[e] = True
+                    ends = np.c_[ca[mine], cb[mine]]
+                    out[mine[central[ends].any(axis=1)]] = True
+                    break
     return out
 
 
@@ -374,15 +383,9 @@ def _held_at_the_end(
             continue
         if abs(ax.axis[up]) < tolerances.LIMB_ALONG_HANGING:
             continue  # it lies sideways along the trunk: no end holds it
-        x = float(ax.at(pivots[j]))
-        kids = np.flatnonzero(parents == j)
-        if kids.size:
-            # the end away from the joints below it ("top": the axis' far end)
-            top = float(ax.at(pivots[kids]).mean()) < x
-        elif abs(ax.axis[up]) >= tolerances.LIMB_ALONG_HANGING_LEAF:
-            top = bool(ax.axis[up] > 0)  # the higher end
-        else:
+        if not (parents == j).any() and abs(ax.axis[up]) < tolerances.LIMB_ALONG_HANGING_LEAF:
             continue  # a plate lying aslant on the trunk: no end holds it
+        top = bool(ax.axis[up] > 0)  # it hangs from its higher end ("top": the axis' far end)
         tp = (along.pts[along.cl == v] - ax.mean) @ ax.axis  # the parent's extent along the limb
         end = min(ax.hi, float(tp.max())) if top else max(ax.lo, float(tp.min()))
         t_now = float((pivots[j] - ax.mean) @ ax.axis)
