@@ -472,6 +472,24 @@ def test_an_arm_hangs_from_the_shoulder_at_its_end_not_the_torso_it_lies_along()
         assert abs(plain.joint_positions[j][0]) == pytest.approx(1.0, abs=0.05)
 
 
+def test_an_arm_on_a_shoulder_ball_does_not_hang_from_a_belt_at_its_lower_end() -> None:
+    """With its edge to the torso joining late, an arm whose lower end rests on
+    a belt round the torso had hung from the belt (held-out zoo seed 42): a limb
+    with a root piece of its own takes none of its edges to the trunk first."""
+    box_lo = [[-1, 2, -0.5], [0.2, 0, -0.3], [-0.8, 0, -0.3], [-0.6, 5, -0.5]]
+    box_hi = [[1, 5, 0.5], [0.8, 2, 0.3], [-0.2, 2, 0.3], [0.6, 6.2, 0.5]]
+    box_lo += [[1, 2.2, -0.25], [-1.5, 2.2, -0.25], [1, 4.4, -0.3], [-1.6, 4.4, -0.3]]
+    box_hi += [[1.5, 4.4, 0.25], [-1, 4.4, 0.25], [1.6, 5.0, 0.3], [-1, 5.0, 0.3]]
+    # a belt round the torso's waist, as wide as the arms' outer faces, round
+    # the arms' lower ends
+    box_lo += [[-1.5, 1.8, -0.55]]
+    box_hi += [[1.5, 2.6, 0.55]]
+    rig = rig_model(boxes(box_lo, box_hi), STRAIGHT_ARMS).rig
+    joint = rig.component_joint
+    for arm, shoulder in ((4, 6), (5, 7)):
+        assert rig.joint_parents[joint[arm]] == joint[shoulder], rig.joint_names
+
+
 def test_a_limb_lying_along_the_trunk_pivots_at_its_higher_end() -> None:
     """A hanging arm whose hand hangs below it: the arm is held at its top and
     the hand where it meets the arm."""
