@@ -55,6 +55,7 @@ import numpy as np
 
 from usdrig import tolerances
 from usdrig.motion.trees import MapTree
+from usdrig.rig.rigged import subtree_mask
 
 
 @dataclass(frozen=True)
@@ -761,15 +762,6 @@ def _subtree_sums(parents: np.ndarray, values: np.ndarray) -> np.ndarray:
     return out
 
 
-def _subtree(parents: np.ndarray, j: int) -> np.ndarray:
-    """(N,) bool: the nodes of *j*'s subtree (*j* included); parents come first."""
-    inside = np.zeros(parents.shape[0], bool)
-    inside[j] = True
-    for k in range(j + 1, parents.shape[0]):
-        inside[k] = parents[k] >= 0 and inside[parents[k]]
-    return inside
-
-
 def _path_from_root(parents: np.ndarray, j: int) -> list[int]:
     """The nodes from the root to *j*, both included."""
     path = [j]
@@ -834,7 +826,7 @@ def _head_by_attachment(
     if chest_m < 0:
         return source
     r_side = _sides(rig)
-    chest_sub_m = _subtree(motion.parents, chest_m)
+    chest_sub_m = subtree_mask(motion.parents, chest_m)
     m_arm_limb = set(clip_arms)  # all below the chest, which is above them all
     arm_roots = sorted(
         {
@@ -853,7 +845,7 @@ def _head_by_attachment(
     arm_mask = np.zeros(rig.n, bool)
     arm_mask[arm_roots] = True
     holds = _subtree_sums(rig.parents, (rig.grounded | arm_mask).astype(np.float64)) > 0
-    head_r = trunk_r & _subtree(rig.parents, chest_r) & (mid > mid[chest_r]) & ~holds
+    head_r = trunk_r & subtree_mask(rig.parents, chest_r) & (mid > mid[chest_r]) & ~holds
     head_r[chest_r] = False
     carried = _subtree_sums(rig.parents, rig.share.astype(np.float64))
     m_side = _sides(motion)
@@ -877,7 +869,7 @@ def _head_by_attachment(
         neck = float(rig.share[p]) <= tolerances.MAPPING_NECK_SHARE * float(carried[k])
         while p >= 0 and out[p] < 0:
             p = int(rig.parents[p])
-        under = _subtree(motion.parents, int(out[p])) if p >= 0 else None
+        under = subtree_mask(motion.parents, int(out[p])) if p >= 0 else None
         if under is not None and neck and head_m[out[p]] and out[k] in (-1, out[p]):
             # a head on a neck that the branches gave no clip joint, or the
             # neck's, takes the clip's head joint below the neck's it costs

@@ -180,19 +180,24 @@ def rig_frame(
     spins = None
     if samples is not None:
         spins = spinning_leaves(rig, samples, cen)
+        pts_c = samples.points @ m.T
+        sample_joint = rig.component_joint[samples.component]
         meeting = meeting_pairs(
-            samples.points @ m.T,
-            rig.component_joint[samples.component],
+            pts_c,
+            sample_joint,
             rig.joint_parents,
             contact,
             tolerances.ATTACHMENT_REACH * height,
             normals=samples.normals @ m.T,
         )
-        pts_c = samples.points @ m.T
-        sample_joint = rig.component_joint[samples.component]
+        # each joint's samples, grouped once (stable: in sample order)
+        by_joint = np.argsort(sample_joint, kind="stable")
+        bounds = np.searchsorted(sample_joint[by_joint], np.arange(k + 1))
         piv_c = rig.joint_positions @ m.T
         meeting = tuple(
-            None if mp is None else held_at_its_end(mp, piv_c[j], pts_c[sample_joint == j], contact)
+            None
+            if mp is None
+            else held_at_its_end(mp, piv_c[j], pts_c[by_joint[bounds[j] : bounds[j + 1]]], contact)
             for j, mp in enumerate(meeting)
         )
     centre = np.array([(lo[0] + hi[0]) / 2, 0.0, (lo[2] + hi[2]) / 2])

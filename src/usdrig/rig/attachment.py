@@ -44,7 +44,7 @@ from scipy.spatial import cKDTree
 
 from usdrig import tolerances
 from usdrig.core.rotations import axis_angle_matrices, matrix_to_quaternion, mul33
-from usdrig.core.shape import principal_extents
+from usdrig.core.shape import in_middle, limb_axis
 
 __all__ = ["MeetingPairs", "held_at_its_end", "limit_rotations", "meeting_pairs", "opening"]
 
@@ -139,19 +139,15 @@ def held_at_its_end(
     Counted along the whole strip, they had held a toy's arm, swinging out
     from its top, 74 degrees short of the kick's guard.
     """
-    if points.shape[0] < 4 or pairs.child.shape[0] < 2:
+    ax = limb_axis(points) if pairs.child.shape[0] >= 2 else None
+    if ax is None:
         return pairs
-    mean, v, ext = principal_extents(points)
-    if ext[1] <= 0 or ext[2] < tolerances.LIMB_ALONG_ELONGATION * ext[1]:
-        return pairs
-    axis = v[:, 2]
-    lo = float(((points - mean) @ axis).min())
-    tp = (pairs.child - mean) @ axis
-    if float(np.ptp(tp)) < tolerances.LIMB_ALONG_SPAN * ext[2]:
+    tp = ax.along(pairs.child)
+    if float(np.ptp(tp)) < tolerances.LIMB_ALONG_SPAN * (ax.hi - ax.lo):
         return pairs  # a ring round one place of the limb: it is held there
-    at = float((pivot - mean) @ axis)
-    if 0.25 <= (at - lo) / ext[2] <= 0.75:
+    if in_middle(float(ax.at(pivot))):
         return pairs  # held in its middle: every pair holds it
+    at = float(ax.along(pivot))
     off = np.abs(tp - at)
     keep = np.flatnonzero(off <= max(contact, float(off.min())))
     normal = None if pairs.normal is None else pairs.normal[keep]

@@ -65,7 +65,7 @@ from usdrig.core.shape import principal_extents
 from usdrig.rig.components import Model
 from usdrig.rig.contact import CONTACT, ContactGraph
 from usdrig.rig.limbs import cut_out
-from usdrig.rig.rigged import Rig, grounded_joints
+from usdrig.rig.rigged import Rig, grounded_joints, subtree_mask
 from usdrig.rig.sampling import Samples
 from usdrig.rig.symmetry import CENTRE, sides_twins_and_plane
 
@@ -90,6 +90,7 @@ ELBOW_MAX_FACING: float = 0.7071
 # axis within 25 degrees of the arm's (cos 0.9): the KayKit weapons held in
 # the fist, 0.18 to 0.60 of the arm beyond its end, lie at 81 to 89 degrees.
 ELBOW_CONTINUED: float = 2.0 / 3.0
+ELBOW_CONTINUED_COS: float = 0.9
 # The triangles the elbow cuts across, the median of them, reach at most this
 # share of the arm's length along it: the writer keeps each seam point on one
 # side, so the triangles across the cut stretch as the elbow bends. A box arm
@@ -100,7 +101,6 @@ ELBOW_CONTINUED: float = 2.0 / 3.0
 # Soldier, the Barbarian) and 0.243 (Medieval's sleeve); half the arm lies
 # between them and the box.
 ELBOW_MAX_SEAM: float = 0.5
-ELBOW_CONTINUED_COS: float = 0.9
 
 
 @dataclass(frozen=True)
@@ -260,32 +260,26 @@ def _bends_already(
 ) -> bool:
     """Does a joint below *joint* continue its arm part along its axis, well past
     its end (``ELBOW_CONTINUED``): a forearm of its own, the part an upper arm?"""
+
+    def corners(joints: np.ndarray) -> np.ndarray:
+        comps = np.flatnonzero(np.isin(rig.component_joint, joints))
+        return mesh.vertices(np.concatenate([order[starts[c] : starts[c + 1]] for c in comps]))
+
     parents = rig.joint_parents
     end = arm.start + arm.length
     for k in np.flatnonzero(parents == joint).tolist():
-        own = np.flatnonzero(rig.component_joint == k)
-        if own.size == 0:
+        if not (rig.component_joint == k).any():
             continue
-        pts = mesh.vertices(np.concatenate([order[starts[c] : starts[c + 1]] for c in own]))
+        pts = corners(np.array([k]))
         if pts.shape[0] < 2:
             continue
         _mean, v, ext = principal_extents(pts)
         if abs(float(v[:, int(np.argmax(ext))] @ arm.along)) < ELBOW_CONTINUED_COS:
             continue
-        comps = np.flatnonzero(np.isin(rig.component_joint, _descendants(parents, k)))
-        reach = mesh.vertices(np.concatenate([order[starts[c] : starts[c + 1]] for c in comps]))
+        reach = corners(np.flatnonzero(subtree_mask(parents, k)))
         if float(((reach - arm.mean) @ arm.along).max()) - end >= ELBOW_CONTINUED * arm.length:
             return True
     return False
-
-
-def _descendants(parents: np.ndarray, k: int) -> np.ndarray:
-    """Joint *k* and every joint below it (joints are ordered parents first)."""
-    inside = np.zeros(parents.shape[0], bool)
-    inside[k] = True
-    for m in range(k + 1, parents.shape[0]):
-        inside[m] = inside[parents[m]]
-    return np.flatnonzero(inside)
 
 
 def _forearm(mesh: _Triangles, tris: np.ndarray, arm: _Axis) -> np.ndarray | None:

@@ -66,6 +66,15 @@ def joint_depths(parents: np.ndarray) -> np.ndarray:
     return depth
 
 
+def subtree_mask(parents: np.ndarray, j: int) -> np.ndarray:
+    """(K,) bool: the joints of *j*'s subtree (*j* included) of a parents-first tree."""
+    inside = np.zeros(parents.shape[0], bool)
+    inside[j] = True
+    for k in range(j + 1, parents.shape[0]):
+        inside[k] = parents[k] >= 0 and inside[parents[k]]
+    return inside
+
+
 def rest_translations(rig: Rig) -> np.ndarray:
     """(K, 3) float64 rest translation of every joint relative to its parent's pivot.
 

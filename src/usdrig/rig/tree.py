@@ -22,7 +22,7 @@ from scipy.sparse.csgraph import breadth_first_order, minimum_spanning_tree, sho
 from scipy.spatial import cKDTree
 
 from usdrig import tolerances
-from usdrig.core.shape import principal_extents
+from usdrig.core.shape import LimbAxis, in_middle, limb_axis
 from usdrig.rig.symmetry import CENTRE, SIDE_A, SIDE_B
 
 
@@ -150,23 +150,23 @@ def build_tree(
         leg, when the limb's end meets a root piece of its own side: a
         cluster off the plane that touches the trunk and is not elongated
         itself (a shoulder ball). Then so do the limb's other edges to the
-        trunk (a belt its lower end rests on). A limb hangs from the part at its end,
-        not from one it lies along: a toy's arm hanging flush against its
-        torso's side below a shoulder ball touches the torso most, and had
-        swung about its middle. Where the limb's end meets the trunk itself
-        (a block arm under a head) nothing changes.
+        trunk (a belt its lower end rests on). A limb hangs from the part at
+        its end, not from one it lies along: a toy's arm hanging flush
+        against its torso's side below a shoulder ball touches the torso
+        most, and had swung about its middle. Where the limb's end meets the
+        trunk itself (a block arm under a head) nothing changes.
     up : int, optional
         The up axis' index. With *points*, a limb cluster that hangs along
         the trunk it hangs from (lies along it, its axis rising at least
         ``LIMB_ALONG_HANGING``; a leaf, with no joint below it, within 30
         degrees of straight down, ``LIMB_ALONG_HANGING_LEAF``) pivots at its
         higher end instead of the middle of the contact, where it meets the
-        trunk's extent along it. (The end away from the joints below it is
-        no surer: a weapon lying along a hanging arm pivots half way down
-        it, and a shoulder ball can hang from its arm.) A box arm hanging flush against a torso had
+        trunk's extent along it. A box arm hanging flush against a torso had
         turned about its middle, its top swinging into the torso as its
         bottom swung out; held at the top it swings as a pendulum, as a
-        shoulder holds an arm.
+        shoulder holds an arm. (The end away from the joints below it is no
+        surer: a weapon lying along a hanging arm pivots half way down it,
+        and a shoulder ball can hang from its arm.)
     contact : float
         The contact distance (model units) that tells which samples of a
         limb touch a part: a limb lies along a part when those samples span
@@ -245,24 +245,9 @@ def build_tree(
     return JointTree(order.astype(np.int64), parents.astype(np.int64), pivots, root_node)
 
 
-@dataclass(frozen=True)
-class _Axis:
-    """A limb cluster's long axis: its samples' mean, the unit axis, and the
-    samples' extent along it (from the mean)."""
-
-    mean: np.ndarray
-    axis: np.ndarray
-    lo: float
-    hi: float
-
-    def at(self, x: np.ndarray) -> np.ndarray:
-        """Where points lie along the axis: 0 at one end of the cluster, 1 at the other."""
-        return ((x - self.mean) @ self.axis - self.lo) / (self.hi - self.lo)
-
-
 def _limb_axes(
     labels: np.ndarray, points: tuple[np.ndarray, np.ndarray], off: np.ndarray
-) -> dict[int, _Axis]:
+) -> dict[int, LimbAxis]:
     """The long axis of every cluster off the plane (*off*) at least
     ``LIMB_ALONG_ELONGATION`` times as long as thick."""
     pts, comp = points
@@ -271,20 +256,10 @@ def _limb_axes(
     bounds = np.searchsorted(cl[order], np.arange(off.shape[0] + 1))
     out = {}
     for k in np.flatnonzero(off).tolist():
-        p = pts[order[bounds[k] : bounds[k + 1]]]
-        if p.shape[0] < 4:
-            continue
-        mean, v, ext = principal_extents(p)
-        if ext[1] <= 0 or ext[2] < tolerances.LIMB_ALONG_ELONGATION * ext[1]:
-            continue
-        t = (p - mean) @ v[:, 2]
-        out[k] = _Axis(mean, v[:, 2], float(t.min()), float(t.max()))
+        ax = limb_axis(pts[order[bounds[k] : bounds[k + 1]]])
+        if ax is not None:
+            out[k] = ax
     return out
-
-
-def _middle(x: float) -> bool:
-    """In the middle half of a limb's length (see :meth:`_Axis.at`)."""
-    return 0.25 <= x <= 0.75
 
 
 class _Along:
@@ -295,7 +270,7 @@ class _Along:
 
     def __init__(
         self,
-        axes: dict[int, _Axis],
+        axes: dict[int, LimbAxis],
         labels: np.ndarray,
         points: tuple[np.ndarray, np.ndarray],
         contact: float,
@@ -311,7 +286,7 @@ class _Along:
         """*limb* (a key of the axes) meets *other* in the middle half of its
         length, along a strip."""
         ax = self.axes[limb]
-        if not _middle(float(ax.at(meet))):
+        if not in_middle(float(ax.at(meet))):
             return False
         key = (limb, other)
         if key not in self._spans:
@@ -320,7 +295,7 @@ class _Along:
             mine = self.pts[self.cl == limb]
             d, _i = self._trees[other].query(mine, distance_upper_bound=self.contact)
             near = mine[np.isfinite(d)]
-            t = (near - ax.mean) @ ax.axis
+            t = ax.along(near)
             self._spans[key] = float(np.ptp(t)) / (ax.hi - ax.lo) if near.shape[0] else 0.0
         return self._spans[key] >= tolerances.LIMB_ALONG_SPAN
 
@@ -357,7 +332,7 @@ def _lies_along(
                 if (
                     root_piece[other]
                     and sides[other] == sides[kk]
-                    and not _middle(float(axes[kk].at(meet[f])))
+                    and not in_middle(float(axes[kk].at(meet[f])))
                 ):
                     ends = np.c_[ca[mine], cb[mine]]
                     out[mine[central[ends].any(axis=1)]] = True
@@ -386,9 +361,9 @@ def _held_at_the_end(
         if not (parents == j).any() and abs(ax.axis[up]) < tolerances.LIMB_ALONG_HANGING_LEAF:
             continue  # a plate lying aslant on the trunk: no end holds it
         top = bool(ax.axis[up] > 0)  # it hangs from its higher end ("top": the axis' far end)
-        tp = (along.pts[along.cl == v] - ax.mean) @ ax.axis  # the parent's extent along the limb
+        tp = ax.along(along.pts[along.cl == v])  # the parent's extent along the limb
         end = min(ax.hi, float(tp.max())) if top else max(ax.lo, float(tp.min()))
-        t_now = float((pivots[j] - ax.mean) @ ax.axis)
+        t_now = float(ax.along(pivots[j]))
         out[j] = pivots[j] + (end - t_now) * ax.axis
     return out
 
