@@ -419,6 +419,55 @@ def test_an_arm_against_a_leg_stays_an_arm() -> None:
         assert apart.labels[1] != apart.labels[2]
 
 
+def test_an_arm_on_the_torso_against_a_leg_on_the_pelvis_stays_an_arm() -> None:
+    """The trunk may be two nodes: an arm hanging from the torso against a leg
+    hanging from the pelvis below it is a second limb of the trunk too (zoo
+    seed 0 once its pelvis stayed apart from its torso)."""
+    # nodes: 0 pelvis (plane), 1 torso (plane), 2 leg (grounded), 3 arm, 4 hand,
+    # 5 head (plane)
+    edges = np.array([[0, 1], [0, 2], [1, 3], [1, 5], [2, 3], [2, 4], [3, 4], [3, 5]])
+    centres = np.array(
+        [[0, 1.0, 0], [0, 1.6, 0], [0.3, 0.5, 0], [0.7, 1.2, 0], [0.7, 0.8, 0], [0, 2.4, 0]]
+    )
+    base = ClusterInput(centres, np.ones(6), np.full(6, 300), edges, np.full((8, 2), 30.0), 3.0)
+    sides = np.array([1, 1, 2, 2, 2, 1])
+    grounded = np.array([False, False, True, False, False, False])
+    known = replace(base, grounded=grounded, part_sides=sides)
+    res = collapse(known, Criteria(branch="both", cycle=False), sides=sides)
+    assert res.labels[2] != res.labels[3]
+
+
+def touching_rows(edges, near) -> np.ndarray:
+    """ClusterInput.touching from {(edge, side): sample ids}."""
+    rows = [(e, s, x) for (e, s), ids in near.items() for x in ids]
+    return np.array(sorted(rows), np.int64).reshape(-1, 3)
+
+
+def test_a_part_held_where_two_others_meet_counts_its_samples_once() -> None:
+    """A pelvis touches the torso and a belt round their junction with the same
+    samples: once the two are one cluster its contact with it is the union of
+    the two contacts, not their sum (zoo seed 18's pelvis had counted 59.7 %
+    of its samples as touching the torso, 31.1 % do)."""
+    # nodes: 0 torso, 1 belt, 2 pelvis (samples 200..299); preset joins 0 and 1
+    centres = [[0, 2, 0], [0, 1.5, 0], [0, 1, 0]]
+    edges = np.array([[0, 1], [0, 2], [1, 2]])
+    touch = np.array([[40, 40], [10, 30], [10, 30]], float)  # 30 of the pelvis near each
+    near = {(0, 0): range(0, 40), (0, 1): range(100, 140), (1, 0): range(0, 10),
+            (1, 1): range(200, 230), (2, 0): range(100, 110), (2, 1): range(200, 230)}  # fmt: skip
+    inp = replace(make_input(centres, edges, touch), touching=touching_rows(edges, near))
+    crit = Criteria(branch="", cycle=False, attach=0.5)
+    preset = np.array([0, 0, -1])
+    summed = collapse(replace(inp, touching=None), crit, preset=preset)
+    assert summed.labels.tolist() == [0, 0, 0]  # 60 of 100 samples: "attached"
+    once = collapse(inp, crit, preset=preset)
+    assert once.labels.tolist() == [0, 0, 1]  # 30 of 100
+    assert once.touch.tolist() == [[20.0, 30.0]]
+    # samples apart add up: the pelvis touching each with samples of its own
+    near[(2, 1)] = range(230, 260)
+    apart = collapse(replace(inp, touching=touching_rows(edges, near)), crit, preset=preset)
+    assert apart.labels.tolist() == [0, 0, 0]
+
+
 def test_bridges_match_networkx_on_random_graphs() -> None:
     import networkx as nx
 

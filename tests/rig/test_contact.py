@@ -160,6 +160,26 @@ def test_both_narrow_phases_give_the_same_graph():
     assert np.array_equal(a.n_contact_samples, b.n_contact_samples)
 
 
+def test_touching_names_the_samples_touch_counts_alike_in_both_phases():
+    """Each edge's touching rows are distinct samples of its own two nodes, as
+    many as ``touch`` counts, the same in either narrow phase and on the
+    proximity edges of the repair."""
+    m, _ = bench.comb_model(6, 5, 3, floating=2)
+    s = sample_components(m)
+    graphs = [contact_graph(m, s, narrow_phase=p) for p in ("cloud", "pairs")]
+    for g in graphs:
+        assert g.n_proximity > 0
+        rows = g.touching
+        assert np.array_equal(rows, rows[np.lexsort(rows.T[::-1])])
+        assert np.unique(rows, axis=0).shape == rows.shape
+        count = np.zeros((g.n_edges, 2), np.int64)
+        np.add.at(count, (rows[:, 0], rows[:, 1]), 1)
+        assert np.array_equal(count, g.touch)
+        node = g.edges[rows[:, 0], rows[:, 1]]
+        assert np.array_equal(s.component[rows[:, 2]], node)
+    assert np.array_equal(graphs[0].touching, graphs[1].touching)
+
+
 def test_auto_takes_the_pairwise_phase_when_parts_are_small_next_to_epsilon():
     # 200 tiny boxes in a row: each is far smaller than 0.5 % of the row's length.
     lo = np.c_[np.arange(200) * 0.05, np.zeros(200), np.zeros(200)]

@@ -108,6 +108,7 @@ def cluster_input(
         touch=graph.touch.astype(np.float64),
         diagonal=diagonal,
         grounded=grounded,
+        touching=graph.touching,
     )
 
 

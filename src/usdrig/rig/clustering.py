@@ -97,6 +97,10 @@ class ClusterInput:
     # for telling an arm from a leg of one side, also where the collapse itself
     # runs without sides (the low-resolution graph); None: unknown.
     part_sides: np.ndarray | None = None
+    # (T, 3) int64 rows (edge, side, sample) naming the samples *touch* counts
+    # (:attr:`usdrig.rig.contact.ContactGraph.touching`); None: not known, and
+    # a merged cluster's contact is the sum of its members'.
+    touching: np.ndarray | None = None
 
     @property
     def n_nodes(self) -> int:
@@ -188,6 +192,8 @@ class _State:
             nb = 0.0 if (i, j) in bridges else 1.0
             self.nbr[i][j] = [1.0, float(inp.touch[e, 0]), float(inp.touch[e, 1]), nb]
             self.nbr[j][i] = [1.0, float(inp.touch[e, 1]), float(inp.touch[e, 0]), nb]
+        # near[i][k]: the samples of node i within the contact distance of node k.
+        self.near = _touching_sets(n, inp.edges, inp.touching)
         # Original nodes each node is a satellite of (see Criteria.satellite).
         self.sat_hosts = _satellite_hosts(self.nbr, twins)
         self.size = np.ones(n, np.int64)
@@ -238,8 +244,9 @@ class _State:
         side = self.part_side
         if (side[i] | side[j]) & _CENTRE_ONLY:
             return False  # a piece of the trunk is no limb
-        shared = self.nbr[i].keys() & self.nbr[j].keys()
-        return any(int(side[k]) & _CENTRE_ONLY for k in shared)
+        return any(int(side[k]) & _CENTRE_ONLY for k in self.nbr[i]) and any(
+            int(side[k]) & _CENTRE_ONLY for k in self.nbr[j]
+        )
 
     def _apart(self, i: int, j: int) -> bool:
         """Would joining i and j put both sides of an apart group in one node?"""
@@ -419,6 +426,10 @@ class _State:
         self.apart[j] = {}
         self.nbr[i].pop(j, None)  # preset merges join nodes that need not touch
         self.nbr[j].pop(i, None)
+        near = self.near
+        if near is not None:
+            near[i].pop(j, None)
+            near[j].pop(i, None)
         for k, ej in self.nbr[j].items():
             ek = self.nbr[k].pop(j)
             if k in self.nbr[i]:
@@ -426,10 +437,30 @@ class _State:
                 for t in (0, 1, 2, 3):
                     ei[t] += ej[t]
                     eki[t] += ek[t]
+                if near is not None:
+                    # i's and j's samples are apart, so their counts add; k's
+                    # samples near i and near j may be the same ones (a part
+                    # held at the junction of two others), counted once.
+                    a, b = near[k][i], near[k].pop(j)
+                    if a.size and b.size:
+                        both = np.union1d(a, b)
+                        once = both.size / (a.size + b.size)
+                        ei[2] *= once
+                        eki[1] *= once
+                        near[k][i] = both
+                    elif b.size:
+                        near[k][i] = b
+                    c, d = near[i][k], near[j][k]
+                    near[i][k] = np.concatenate([c, d]) if c.size and d.size else c if c.size else d
             else:
                 self.nbr[i][k] = ej
                 self.nbr[k][i] = ek
+                if near is not None:
+                    near[i][k] = near[j][k]
+                    near[k][i] = near[k].pop(j)
         self.nbr[j] = {}
+        if near is not None:
+            near[j] = {}
         # i moved and gained edges: its sum and every neighbour's sum change.
         for k in self.nbr[i]:
             self._sums.pop(k, None)
@@ -439,6 +470,32 @@ class _State:
         self.parent[j] = i
         self.history.append((i, j))
         self.costs.append(cost)
+
+
+def _touching_sets(
+    n: int, edges: np.ndarray, touching: np.ndarray | None
+) -> list[dict[int, np.ndarray]] | None:
+    """Per node *i*, {k: sample indices of i within the contact distance of k}
+    from :attr:`ClusterInput.touching` (None when it is None)."""
+    if touching is None:
+        return None
+    out: list[dict[int, np.ndarray]] = [{} for _ in range(n)]
+    empty = np.zeros(0, np.int64)
+    for i, j in edges.tolist():
+        out[i][j] = out[j][i] = empty
+    if touching.shape[0]:
+        key = touching[:, 0] * 2 + touching[:, 1]
+        if (key[1:] < key[:-1]).any():  # the contact graph's rows come grouped
+            order = np.argsort(key, kind="stable")
+            touching, key = touching[order], key[order]
+        cuts = np.flatnonzero(np.r_[True, key[1:] != key[:-1], True])
+        ids = touching[:, 2]
+        pairs = edges.tolist()
+        first = cuts[:-1].tolist()
+        for s, t, k in zip(first, cuts[1:].tolist(), key[first].tolist(), strict=True):
+            pair = pairs[k // 2]
+            out[pair[k % 2]][pair[1 - k % 2]] = ids[s:t]
+    return out
 
 
 def _satellite_hosts(

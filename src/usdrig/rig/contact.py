@@ -102,6 +102,11 @@ class ContactGraph:
     # Facts for reports: the narrow phase used and per-stage seconds. Not
     # part of the graph; the seconds differ from run to run.
     info: dict = field(default_factory=dict)
+    # (T, 3) int64 rows (edge, side, sample), sorted: the samples ``touch``
+    # counts, side 0 of node i, side 1 of node j, as indices into the samples'
+    # points. The collapse reads them to count a part's samples near a cluster
+    # once however many of its members they touch. Empty: not recorded.
+    touching: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.int64))
 
     def __post_init__(self) -> None:
         e = self.edges.shape[0]
@@ -121,6 +126,8 @@ class ContactGraph:
             raise ValueError("piece_before_repair must have one entry per node")
         if e and (np.any(self.edges[:, 0] >= self.edges[:, 1]) or self.edges.max() >= c):
             raise ValueError("ContactGraph edges must be (i, j) with i < j < n_nodes")
+        if self.touching.ndim != 2 or self.touching.shape[1] != 3:
+            raise ValueError("ContactGraph touching must be (T, 3) rows (edge, side, sample)")
 
     @property
     def n_edges(self) -> int:
@@ -328,6 +335,7 @@ def _graph(
         n_samples=samples.n_samples,
         warnings=warnings,
         info=info,
+        touching=near.touching[np.lexsort(near.touching.T[::-1])],
     )
 
 

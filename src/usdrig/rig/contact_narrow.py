@@ -10,7 +10,7 @@ nearest sample pairs (:class:`_Near`) the graph's edges are made of.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -68,14 +68,16 @@ def _cloud_contacts(samples: Samples, eps: float) -> tuple[np.ndarray, _Near]:
     np.minimum.at(gap, edge, d)
     s = samples.n_samples
     count = np.zeros((e, 2), np.int64)
+    touching = []
     for c, side in enumerate((ia, ib)):  # distinct samples of each side
         k = np.sort(edge * s + side)
-        first = np.r_[True, k[1:] != k[:-1]]
-        count[:, c] = np.bincount(k[first] // s, minlength=e)
+        k = k[np.r_[True, k[1:] != k[:-1]]]
+        count[:, c] = np.bincount(k // s, minlength=e)
+        touching.append(_touching(k // s, c, k % s))
     n_close = np.bincount(edge, minlength=e)
     mid = 0.5 * (pa + pb)
     meet = np.stack([np.bincount(edge, weights=mid[:, k], minlength=e) for k in range(3)], axis=1)
-    return pairs, _Near(gap, count, meet / n_close[:, None])
+    return pairs, _Near(gap, count, meet / n_close[:, None], np.concatenate(touching))
 
 
 # -- narrow phase -----------------------------------------------------------------------
@@ -88,6 +90,9 @@ class _Near:
     gap: np.ndarray  # (P,) smallest sample distance within the radius, inf if none
     count: np.ndarray  # (P, 2) int64 samples of side a, side b with a partner within the radius
     meet: np.ndarray  # (P, 3) mean midpoint of those samples and partners (nan if none)
+    # (T, 3) int64 rows (pair, side 0 or 1, sample index into Samples.points):
+    # which samples ``count`` counts, each once.
+    touching: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.int64))
 
     @staticmethod
     def empty(p: int) -> _Near:
@@ -95,14 +100,28 @@ class _Near:
 
     @staticmethod
     def concat(*parts: _Near) -> _Near:
+        offset = np.cumsum([0] + [p.gap.shape[0] for p in parts])[:-1].tolist()
+        rows = [p.touching + np.array([o, 0, 0]) for p, o in zip(parts, offset, strict=True)]
         return _Near(
             np.concatenate([p.gap for p in parts]),
             np.concatenate([p.count for p in parts]),
             np.concatenate([p.meet for p in parts]),
+            np.concatenate(rows) if rows else np.zeros((0, 3), np.int64),
         )
 
     def take(self, sel: np.ndarray) -> _Near:
-        return _Near(self.gap[sel], self.count[sel], self.meet[sel])
+        """The pairs *sel* (a mask or indices, each pair at most once), renumbered."""
+        index = np.flatnonzero(sel) if sel.dtype == bool else np.asarray(sel, np.int64)
+        new = np.full(self.gap.shape[0], -1, np.int64)
+        new[index] = np.arange(index.shape[0])
+        rows = self.touching[new[self.touching[:, 0]] >= 0]
+        rows = np.c_[new[rows[:, 0]], rows[:, 1:]]
+        return _Near(self.gap[index], self.count[index], self.meet[index], rows)
+
+
+def _touching(pair: np.ndarray, side: int, sample: np.ndarray) -> np.ndarray:
+    """(N, 3) rows (pair, side, sample) of :attr:`_Near.touching`."""
+    return np.stack([pair, np.full(pair.shape[0], side, np.int64), sample], axis=1).astype(np.int64)
 
 
 def _narrow(
@@ -167,16 +186,23 @@ def _narrow_chunk(
         d = np.concatenate([da[ia], db[ib]])
         count[:, 0] = np.bincount(pa[ia], minlength=p)
         count[:, 1] = np.bincount(pb[ib], minlength=p)
+        src = cloud.source
+        touching = np.concatenate(
+            [_touching(pa[ia], 0, src[sa[ia]]), _touching(pb[ib], 1, src[sb[ib]])]
+        )
     else:
         close = _tree(xa).sparse_distance_matrix(_tree(xb), rmax, output_type="ndarray")
         i, j, d = close["i"], close["j"], close["v"]
         ok = d <= radius[pa[i]]
         i, j, d = i[ok], j[ok], d[ok]
         # Distinct samples of either side with a partner within the radius.
-        for c, (side_pair, idx) in enumerate(((pa, i), (pb, j))):
+        rows = []
+        for c, (side_pair, side_smp, idx) in enumerate(((pa, sa, i), (pb, sb, j))):
             flag = np.zeros(side_pair.shape[0], bool)
             flag[idx] = True
             count[:, c] = np.bincount(side_pair[flag], minlength=p)
+            rows.append(_touching(side_pair[flag], c, cloud.source[side_smp[flag]]))
+        touching = np.concatenate(rows)
     qp = pa[i]
     np.minimum.at(gap, qp, d)
     # Meeting point: mean midpoint of the close sample pairs.
@@ -185,7 +211,7 @@ def _narrow_chunk(
     hit = n_close > 0
     for k in range(3):
         meet[hit, k] = np.bincount(qp, weights=mid[:, k], minlength=p)[hit] / n_close[hit]
-    return _Near(gap, count, meet)
+    return _Near(gap, count, meet, touching)
 
 
 def _tree(x: np.ndarray) -> cKDTree:
@@ -250,6 +276,7 @@ class _Cloud:
     """
 
     points: np.ndarray  # (S, 3) samples, grouped by component, Morton order inside
+    source: np.ndarray  # (S,) int64 index of each of them into Samples.points
     count: np.ndarray  # (C,) int64 samples per component
     start: np.ndarray  # (B + 1,) sample offsets of the blocks
     block_start: np.ndarray  # (C + 1,) block offsets of the components
@@ -273,7 +300,7 @@ class _Cloud:
         centre = np.add.reduceat(points, first, axis=0) / size[:, None]
         dist = np.linalg.norm(points - np.repeat(centre, size, axis=0), axis=1)
         radius = np.maximum.reduceat(dist, first)
-        return _Cloud(points, counts, start, block_start, centre, radius)
+        return _Cloud(points, order.astype(np.int64), counts, start, block_start, centre, radius)
 
 
 def _index(samples: Samples) -> tuple[_Boxes, _Cloud]:
