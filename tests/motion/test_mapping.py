@@ -941,3 +941,20 @@ def test_a_head_on_a_neck_of_its_own_turns_on_it(shared_data, tmp_path) -> None:
     src = dict(zip(an.rig.joint_names, an.mapping.source_names, strict=True))
     assert src["neck"] == "Neck", src
     assert src["head"] in ("Neck1", "Head"), src
+
+
+@pytest.mark.parametrize("name", ["Knight", "Barbarian"])
+def test_what_a_forearm_holds_turns_as_the_clip_hand(shared_data, name) -> None:
+    """The KayKit adventurers' shields hang from the forearm as joints of their
+    own (usdrig.rig.clustering: an object in one hand). The joint below the
+    forearm is a hand or held in one: in a clip with fingers it takes the
+    clip's hand, not a finger (the shields had taken the dance's pinky and
+    turned with its curl)."""
+    model = shared_data / "meshes" / "kaykit-adventurers" / f"{name}.glb"
+    details = rig_model(split(load_scene(model), "islands"))
+    an = animate(details, load_motion(shared_data / "motion" / "clips" / "jesse_dance.bvh"))
+    src = dict(zip(an.rig.joint_names, an.mapping.source_names, strict=True))
+    held = [n for n in src if n.rsplit("/", 1)[-1] in ("Spike_Shield", "Barbarian_Round_Shield")]
+    assert held, sorted(src)
+    for n in held:
+        assert src[n] == "LeftHand", (n, src[n])

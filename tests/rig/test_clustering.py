@@ -437,6 +437,27 @@ def test_an_arm_on_the_torso_against_a_leg_on_the_pelvis_stays_an_arm() -> None:
     assert res.labels[2] != res.labels[3]
 
 
+def test_an_object_in_one_hand_hangs_from_the_forearm() -> None:
+    """A shield and a sword in one hand touch each other and the forearm: the
+    cycle merged the forearm into the shield (KayKit Knight). The shield has no
+    mirror twin, touches no part of the plane and is larger than the forearm,
+    which has a twin: they stay apart."""
+    # 0 torso, 1 2 left upper arm and forearm, 3 4 their right twins, 5 shield,
+    # 6 sword
+    centres = [[0, 1.5, 0], [0.4, 1.5, 0], [0.8, 1.5, 0], [-0.4, 1.5, 0], [-0.8, 1.5, 0],
+               [0.95, 1.5, 0.05], [1.0, 1.5, 0.3]]  # fmt: skip
+    edges = [[0, 1], [1, 2], [0, 3], [3, 4], [2, 5], [2, 6], [5, 6]]
+    inp = replace(make_input(centres, edges), areas=np.array([4.0, 1.0, 1.0, 1.0, 1.0, 3.0, 0.5]))
+    twins = np.array([0, 3, 4, 1, 2, -1, -1])
+    sides = np.array([1, 4, 4, 2, 2, 0, 0])
+    crit = Criteria(branch="both", cycle=True)
+    blind = collapse(replace(inp, part_sides=sides), crit, sides=sides)
+    assert blind.labels[2] == blind.labels[5]  # no twins known: forearm and shield merge
+    res = collapse(replace(inp, part_sides=sides), crit, sides=sides, twins=twins)
+    assert res.labels[2] != res.labels[5]
+    assert len({res.labels[a] for a in (0, 1, 2, 5)}) == 4
+
+
 def touching_rows(edges, near) -> np.ndarray:
     """ClusterInput.touching from {(edge, side): sample ids}."""
     rows = [(e, s, x) for (e, s), ids in near.items() for x in ids]

@@ -504,3 +504,24 @@ def test_a_limb_lying_along_the_trunk_pivots_at_its_higher_end() -> None:
         assert rig.joint_parents[joint[hand]] == joint[arm]
         assert rig.joint_positions[joint[arm]][1] == pytest.approx(4.8, abs=0.05)
         assert rig.joint_positions[joint[hand]][1] == pytest.approx(2.0, abs=0.05)
+
+
+@pytest.mark.parametrize("name", ["Knight", "Barbarian"])
+def test_a_shield_in_one_hand_hangs_from_the_forearm(shared_data, name) -> None:
+    """The KayKit adventurers hold a shield and a weapon in the left hand, which
+    touch each other and the forearm; the cycle had merged the forearm into the
+    shield, and the shield then bent at the elbow. The shield has no mirror
+    twin: it is a joint of its own below the forearm, as the artist's
+    ``handslot`` is, and the elbow stays."""
+    model = shared_data / "meshes" / "kaykit-adventurers" / f"{name}.glb"
+    details = rig_model(split(load_scene(model)))
+    r, centroid = details.rig, details.samples.centroid
+    src = r.model.component_source
+    arm = [c for c, s in enumerate(src) if f"{name}_ArmLeft/" in s]
+    upper, forearm = sorted(arm, key=lambda c: abs(centroid[c, 0]))
+    shield = [c for c, s in enumerate(src) if "Round_Shield" in s or "Spike_Shield" in s]
+    fj, uj = int(r.component_joint[forearm]), int(r.component_joint[upper])
+    assert fj != uj and r.joint_parents[fj] == uj
+    for c in shield:
+        j = int(r.component_joint[c])
+        assert j != fj and r.joint_parents[j] == fj, (c, r.joint_names[j])

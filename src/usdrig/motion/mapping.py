@@ -931,6 +931,12 @@ def _anchor_limbs(
     if rig.elbows is not None:
         for i in anchored:
             best[i] = _anchor_elbow(best[i], r_br[i], m_br[best[i][1]], rig, motion, anchored[i][0])
+    # The joint below the forearm is a hand, or what the hand holds (the KayKit
+    # shields and axes, usdrig.rig.clustering): it turns as the clip's hand,
+    # not as a finger of it (they had taken the dance's pinky and turned with
+    # its curl).
+    for i in anchored:
+        best[i] = _hand_below_forearm(best[i], r_br[i], m_br[best[i][1]], motion)
     # A piece of a limb turns with the clip limb's first joint, as a whole:
     # the larger limb takes the joints below (RobotExpressive's upper arm,
     # below its shoulder ball, had pointed along the clip's fingers); the
@@ -1064,6 +1070,39 @@ def _anchor_elbow(
         _more, sub = match_either(below)
         out += [(on_rig[e + 1 + a], on_branch[t + 1 + b]) for a, b in sub]
     return q, j, out
+
+
+def _hand_below_forearm(
+    choice: tuple[float, int, list[tuple[int, int]]],
+    rb: np.ndarray,
+    mb: np.ndarray,
+    motion: MapTree,
+) -> tuple[float, int, list[tuple[int, int]]]:
+    """*choice* with the rig joint below the one on the clip's forearm (a joint
+    the name calls the elbow) on the clip joint below the forearm, the hand,
+    where the matching had put it deeper, on a finger."""
+    q, j, pairs = choice
+    if j < 0:
+        return choice
+    on_rig, on_branch = rb.tolist(), mb.tolist()
+    mapped = dict(pairs)
+    k = next(
+        (
+            k
+            for k in range(len(on_rig) - 1)
+            if on_rig[k] in mapped
+            and mapped[on_rig[k]] in on_branch
+            and _ELBOW_NAME.search(motion.names[mapped[on_rig[k]]])
+        ),
+        None,
+    )
+    if k is None:
+        return choice
+    t = on_branch.index(mapped[on_rig[k]])
+    hand = on_rig[k + 1]
+    if t + 1 >= len(on_branch) or mapped.get(hand) not in on_branch[t + 1 :]:
+        return choice
+    return q, j, [(r, on_branch[t + 1] if r == hand else m) for r, m in pairs]
 
 
 def _twin_anchors(

@@ -196,6 +196,11 @@ class _State:
         self.near = _touching_sets(n, inp.edges, inp.touching)
         # Original nodes each node is a satellite of (see Criteria.satellite).
         self.sat_hosts = _satellite_hosts(self.nbr, twins)
+        # Per node: every member has a mirror twin across the plane (a piece of
+        # a mirrored limb); no member has a twin (an object held on one side).
+        tw = np.full(n, -2, np.int64) if twins is None else np.asarray(twins, np.int64)
+        self.twinned = ((tw >= 0) & (tw != np.arange(n))).tolist()
+        self.twinless = (tw == -1).tolist()
         self.size = np.ones(n, np.int64)
         self.part_side = (
             np.zeros(n, np.int64) if inp.part_sides is None else inp.part_sides.astype(np.int64)
@@ -231,8 +236,9 @@ class _State:
         return w1 * shape + w2 * length * (self.sum_lengths(i) + self.sum_lengths(j))
 
     def _arm_on_leg(self, i: int, j: int) -> bool:
-        """Are i and j a leg and an arm off one trunk: off the mirror plane, both
-        touching a node of the plane, one reaching the ground and the other not?
+        """Are i and j a leg and an arm off one trunk: off the mirror plane, each
+        touching a node of the plane (one node, or two: a torso and a pelvis),
+        one reaching the ground and the other not?
 
         The branch criterion makes one limb of two junctions, and the cycle
         criterion of the edge of a loop (arm, leg and trunk touch each other);
@@ -244,9 +250,43 @@ class _State:
         side = self.part_side
         if (side[i] | side[j]) & _CENTRE_ONLY:
             return False  # a piece of the trunk is no limb
-        return any(int(side[k]) & _CENTRE_ONLY for k in self.nbr[i]) and any(
-            int(side[k]) & _CENTRE_ONLY for k in self.nbr[j]
-        )
+        return self._on_trunk(i) and self._on_trunk(j)
+
+    def _two_limbs(self, i: int, j: int) -> bool:
+        """Do the branch and cycle criteria leave i and j apart (an arm against
+        a leg, a limb and the object it holds)?"""
+        return self._arm_on_leg(i, j) or self._held(i, j)
+
+    def _held(self, i: int, j: int) -> bool:
+        """Is one of i and j a piece of a limb and the other an object it
+        holds, larger than it?
+
+        A hand holding a shield and a sword that touch each other closes a
+        cycle, and the cycle and branch criteria then merged the forearm with
+        the shield (the KayKit Knight and Barbarian). Body parts come in
+        mirrored pairs; an object in one hand has no mirror image and is no
+        piece of the limb: it hangs from the limb as a joint of its own, where
+        artists give it one (KayKit's ``handslot``). The object: no member
+        has a mirror twin, and it touches no part of the mirror plane (it
+        hangs from a limb, not from the trunk). The limb piece: every member
+        has a twin across the plane, or none has and it touches a part of the
+        plane (an upper arm unlike its twin, the Barbarian's strapped one).
+        A small part without a twin on a limb (a strap, a badge) still merges.
+        """
+        for limb, obj in ((i, j), (j, i)):
+            if (
+                self.twinless[obj]
+                and self.area[obj] > self.area[limb]
+                and (self.twinned[limb] or self.twinless[limb] and self._on_trunk(limb))
+                and not self._on_trunk(obj)
+            ):
+                return True
+        return False
+
+    def _on_trunk(self, a: int) -> bool:
+        """Does node *a* touch a node holding a part of the mirror plane?"""
+        side = self.part_side
+        return any(int(side[k]) & _CENTRE_ONLY for k in self.nbr[a])
 
     def _apart(self, i: int, j: int) -> bool:
         """Would joining i and j put both sides of an apart group in one node?"""
@@ -291,7 +331,7 @@ class _State:
                     and self.area[sat] <= crit.satellite * self.area[host]
                 ):
                     return True
-        if crit.branch == "both" and di > 2 and dj > 2 and not self._arm_on_leg(i, j):
+        if crit.branch == "both" and di > 2 and dj > 2 and not self._two_limbs(i, j):
             if crit.branch_on_plane or mask != _CENTRE_ONLY:
                 return True
             if crit.nested > 0:
@@ -303,7 +343,7 @@ class _State:
         if crit.branch == "either" and (di > 2 or dj > 2):
             return True
         e = self.nbr[i][j]
-        if crit.cycle and (e[0] > 1 or e[3] > 0) and not self._arm_on_leg(i, j):
+        if crit.cycle and (e[0] > 1 or e[3] > 0) and not self._two_limbs(i, j):
             return True
         if crit.min_area > 0 and min(self.area[i], self.area[j]) < crit.min_area * self.total_area:
             return True
@@ -416,6 +456,8 @@ class _State:
         self.area[i] += self.area[j]
         self.samples[i] += self.samples[j]
         self.grounded[i] |= self.grounded[j]
+        self.twinned[i] = self.twinned[i] and self.twinned[j]
+        self.twinless[i] = self.twinless[i] and self.twinless[j]
         self.part_side[i] |= self.part_side[j]
         self.size[i] += self.size[j]
         self.members[i] += self.members[j]
