@@ -114,7 +114,9 @@ class Clustering:
     labels: np.ndarray  # (C,) int64 cluster per contact-graph node, 0..K-1 by smallest member
     centres: np.ndarray  # (K, 3) collapse centres n of the clusters
     edges: np.ndarray  # (Ek, 2) int64 cluster adjacency, i < j
-    touch: np.ndarray  # (Ek, 2) summed contact samples across each cluster edge
+    # (Ek, 2) contact samples across each cluster edge: each sample once when
+    # ClusterInput.touching names them, else the members' counts summed
+    touch: np.ndarray
     history: np.ndarray  # (M, 2) int64 (kept, absorbed) contact-graph representatives per collapse
     costs: np.ndarray  # (M,) float64 cost of each collapse
 
