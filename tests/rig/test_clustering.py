@@ -611,3 +611,45 @@ def test_a_thigh_carries_the_body_to_the_ground_and_an_arm_beside_it_does_not() 
     side = np.array([1, 4, 4, 4, 4, 2, 2, 4])
     got = carries_to_ground(grounded, side, edges)
     assert got.tolist() == [False, True, True, True, False, True, False, True]
+
+
+def test_cluster_contacts_are_the_union_of_their_members_samples() -> None:
+    """On random graphs, every cluster edge's touch is the number of distinct
+    samples of each side within the contact distance of the other, whatever
+    the order the collapse merged them in (summed, the members' counts exceed
+    it wherever two members touch one neighbour with the same samples)."""
+    rng = np.random.default_rng(11)
+    for _trial in range(40):
+        n = int(rng.integers(4, 12))
+        pairs = sorted(
+            {tuple(sorted(rng.choice(n, 2, replace=False).tolist())) for _ in range(2 * n)}
+        )
+        edges = np.array(pairs, np.int64)
+        near = {}
+        touch = np.zeros((len(pairs), 2))
+        for e, pair in enumerate(pairs):
+            for side, node in enumerate(pair):
+                ids = 100 * node + np.unique(rng.integers(0, 100, int(rng.integers(1, 40))))
+                near[(e, side)] = ids.tolist()
+                touch[e, side] = ids.size
+        inp = ClusterInput(
+            rng.uniform(0, 1, (n, 3)), np.ones(n), np.full(n, 100), edges, touch, 2.0,
+            touching=touching_rows(edges, near),
+        )  # fmt: skip
+        # the file's rigid groups merge nodes whatever their contacts, so that
+        # cluster edges are made of several member edges; attachment merges more
+        preset = rng.integers(0, max(2, n // 2), n)
+        res = collapse(inp, Criteria(branch="", cycle=False, attach=0.3), preset=preset)
+        want: dict[tuple[int, int], list[set[int]]] = {}
+        for e, (a, b) in enumerate(pairs):
+            la, lb = int(res.labels[a]), int(res.labels[b])
+            if la == lb:
+                continue
+            key, flip = ((la, lb), False) if la < lb else ((lb, la), True)
+            sets = want.setdefault(key, [set(), set()])
+            sets[int(flip)] |= set(near[(e, 0)])
+            sets[1 - int(flip)] |= set(near[(e, 1)])
+        got = {tuple(e): t for e, t in zip(res.edges.tolist(), res.touch.tolist(), strict=True)}
+        assert set(got) == set(want)
+        for key, (s0, s1) in want.items():
+            assert got[key] == [float(len(s0)), float(len(s1))], key
