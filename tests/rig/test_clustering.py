@@ -400,6 +400,29 @@ def test_twins_hang_from_the_trunk_and_a_cut_piece_from_its_part() -> None:
     assert tree == {frozenset(e) for e in ((0, 1), (0, 2), (0, 3), (3, 4))}
 
 
+def test_mirrored_arms_hang_from_one_trunk_cluster() -> None:
+    """build_tree(twins=): two arms whose forearms are mirror twins but whose
+    upper arms are not (the KayKit Barbarian's, one strapped) hang from one
+    trunk cluster, the one their summed contact is largest with: the tree had
+    hung one from the chest and the other from the hips."""
+    # clusters: 0 hips, 1 chest (plane), 2 left upper arm, 3 right upper arm,
+    # 4 left forearm, 5 right forearm
+    labels = np.arange(6)
+    edges = np.array([[0, 1], [0, 2], [1, 2], [0, 3], [1, 3], [2, 4], [3, 5]])
+    weight = np.array([50.0, 10.0, 30.0, 25.0, 20.0, 8.0, 8.0])
+    centres = np.array(
+        [[0, 1.0, 0], [0, 1.5, 0], [0.3, 1.4, 0], [-0.3, 1.4, 0], [0.7, 1.4, 0], [-0.7, 1.4, 0]]
+    )
+    central = np.array([True, True, False, False, False, False])
+    args = (labels, 6, edges, np.zeros((7, 3)), weight, centres, np.ones(6), central)
+    plain = tree_edges(build_tree(*args))
+    assert frozenset((1, 2)) in plain and frozenset((0, 3)) in plain
+    twins = np.array([0, 1, -1, -1, 5, 4])
+    tree = tree_edges(build_tree(*args, twins=twins))
+    assert frozenset((1, 2)) in tree and frozenset((1, 3)) in tree  # 30 + 20 > 10 + 25
+    assert frozenset((0, 3)) not in tree
+
+
 def test_an_arm_against_a_leg_stays_an_arm() -> None:
     """The branch and cycle criteria do not join a part reaching the ground with
     one that does not, both off the mirror plane and both touching a part of it

@@ -525,3 +525,14 @@ def test_a_shield_in_one_hand_hangs_from_the_forearm(shared_data, name) -> None:
     for c in shield:
         j = int(r.component_joint[c])
         assert j != fj and r.joint_parents[j] == fj, (c, r.joint_names[j])
+
+
+def test_the_barbarians_arms_hang_from_one_trunk_joint(shared_data) -> None:
+    """Its upper arms are not mirror twins (the left one is strapped), its
+    forearms are: both arms hang from the same trunk joint (the right one had
+    hung from the hips and stayed behind when the spine bent)."""
+    model = shared_data / "meshes" / "kaykit-adventurers" / "Barbarian.glb"
+    r = rig_model(split(load_scene(model))).rig
+    names = [n.rsplit("/", 1)[-1] for n in r.joint_names]
+    parent = {names[k]: names[p] if p >= 0 else None for k, p in enumerate(r.joint_parents)}
+    assert parent["Barbarian_ArmLeft"] == parent["Barbarian_ArmRight"] == "Barbarian_Body"

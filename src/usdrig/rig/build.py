@@ -298,6 +298,7 @@ def _rig_parts(
         (samples.points, samples.component),
         up,
         graph.epsilon_abs,
+        twins,
     )
     # Joint k is cluster tree.order[k]; every component follows its cluster's joint.
     joint_of_cluster = np.empty(high.n_clusters, np.int64)

@@ -102,6 +102,7 @@ def build_tree(
     points: tuple[np.ndarray, np.ndarray] | None = None,
     up: int | None = None,
     contact: float = 0.0,
+    twins: np.ndarray | None = None,
 ) -> JointTree:
     """Root, spanning tree and pivots of a clustering.
 
@@ -171,6 +172,12 @@ def build_tree(
         The contact distance (model units) that tells which samples of a
         limb touch a part: a limb lies along a part when those samples span
         at least ``LIMB_ALONG_SPAN`` of its length (:class:`_Along`).
+    twins : (C,) int, optional
+        With *central*: each contact-graph node's mirror twin
+        (:func:`usdrig.rig.symmetry.mirror_twins`; itself on the plane, -1
+        for none). Two limbs holding mirror twins (a forearm and its twin)
+        hang from one trunk cluster, the one their contacts with, summed over
+        both, are largest (:func:`_mirrored_limbs_share_a_parent`).
     """
     c = labels.shape[0]
     ends = node_centres[node_edges]
@@ -221,8 +228,14 @@ def build_tree(
         # below every other edge's cost (at least 1)
         cost = np.where(np.isin(uk, keys[ends[:, 0] != ends[:, 1]]), 0.5, cost)
     mst = minimum_spanning_tree(coo_matrix((cost, (ca, cb)), shape=(n_clusters,) * 2)).tocoo()
+    rows, cols = mst.row.astype(np.int64), mst.col.astype(np.int64)
+    if twins is not None and central is not None:
+        rows, cols = _mirrored_limbs_share_a_parent(
+            rows, cols, root, n_clusters, labels, twins, central, ca, cb, wsum
+        )
+    ones = np.ones(rows.shape[0])
     sym = coo_matrix(
-        (np.r_[mst.data, mst.data], (np.r_[mst.row, mst.col], np.r_[mst.col, mst.row])),
+        (np.r_[ones, ones], (np.r_[rows, cols], np.r_[cols, rows])),
         shape=(n_clusters,) * 2,
     ).tocsr()
     order, pred = breadth_first_order(sym, root, directed=False, return_predecessors=True)
@@ -243,6 +256,92 @@ def build_tree(
     if along is not None and along.axes and up is not None:
         pivots = _held_at_the_end(pivots, order, parents, along, (sides & CENTRE) != 0, up)
     return JointTree(order.astype(np.int64), parents.astype(np.int64), pivots, root_node)
+
+
+def _mirrored_limbs_share_a_parent(
+    rows: np.ndarray,
+    cols: np.ndarray,
+    root: int,
+    n_clusters: int,
+    labels: np.ndarray,
+    twins: np.ndarray,
+    central: np.ndarray,
+    ca: np.ndarray,
+    cb: np.ndarray,
+    wsum: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The spanning tree's edges (*rows*, *cols*) with mirrored limbs hung from
+    one trunk cluster.
+
+    A limb is the subtree of a cluster off the trunk (not *central*) whose
+    parent is on it. Two limbs that hold a pair of mirror twins are mirrored
+    limbs, even when their first pieces are not twins (the KayKit
+    Barbarian's upper arms, one strapped, differ in area by 42 %), and the
+    maximum-contact tree, reading each alone, had hung its right arm from
+    the hips' cluster (247 contact samples against 205 with the chest) and
+    its left from the chest (531 against 293): when the spine bent, the right
+    arm stayed behind. Both now hang from the trunk cluster both touch whose
+    contact summed over the two is largest (the chest, 736 against 540);
+    where no trunk cluster touches both, the tree stays as it is.
+    """
+    adj: list[set[int]] = [set() for _ in range(n_clusters)]
+    for u, v in zip(rows.tolist(), cols.tolist(), strict=True):
+        adj[u].add(v)
+        adj[v].add(u)
+    parent = -np.ones(n_clusters, np.int64)
+    seen = np.zeros(n_clusters, bool)
+    seen[root] = True
+    stack = [root]
+    order = []
+    while stack:
+        u = stack.pop()
+        order.append(u)
+        for v in sorted(adj[u]):
+            if not seen[v]:
+                seen[v] = True
+                parent[v] = u
+                stack.append(v)
+    # first cluster off the trunk above each cluster (-1 on the trunk)
+    limb = -np.ones(n_clusters, np.int64)
+    for u in order:
+        p = int(parent[u])
+        if central[u] or p < 0:
+            continue
+        limb[u] = u if central[p] else limb[p]
+    weight = {(int(x), int(y)): float(w) for x, y, w in zip(ca, cb, wsum, strict=True)}
+
+    def w(x: int, y: int) -> float:
+        return weight.get((min(x, y), max(x, y)), 0.0)
+
+    pairs = set()
+    for a in range(labels.shape[0]):
+        t = int(twins[a])
+        if t < 0 or t == a:
+            continue
+        la, lt = int(limb[labels[a]]), int(limb[labels[t]])
+        if la >= 0 and lt >= 0 and la != lt:
+            pairs.add((min(la, lt), max(la, lt)))
+    for x, y in sorted(pairs):
+        px, py = int(parent[x]), int(parent[y])
+        if px == py:
+            continue
+        best = max(
+            (q for q in (px, py) if w(x, q) > 0 and w(y, q) > 0),
+            key=lambda q: (w(x, q) + w(y, q), -q),
+            default=None,
+        )
+        if best is None:
+            continue
+        for z, pz in ((x, px), (y, py)):
+            if pz != best:
+                adj[z].discard(pz)
+                adj[pz].discard(z)
+                adj[z].add(best)
+                adj[best].add(z)
+                parent[z] = best
+    out = sorted({(min(u, v), max(u, v)) for u in range(n_clusters) for v in adj[u]})
+    e = np.array(out, np.int64).reshape(-1, 2)
+    return e[:, 0], e[:, 1]
 
 
 def _limb_axes(
