@@ -288,22 +288,12 @@ def _mirrored_limbs_share_a_parent(
     for u, v in zip(rows.tolist(), cols.tolist(), strict=True):
         adj[u].add(v)
         adj[v].add(u)
-    parent = -np.ones(n_clusters, np.int64)
-    seen = np.zeros(n_clusters, bool)
-    seen[root] = True
-    stack = [root]
-    order = []
-    while stack:
-        u = stack.pop()
-        order.append(u)
-        for v in sorted(adj[u]):
-            if not seen[v]:
-                seen[v] = True
-                parent[v] = u
-                stack.append(v)
-    # first cluster off the trunk above each cluster (-1 on the trunk)
+    tree = coo_matrix((np.ones(rows.shape[0]), (rows, cols)), shape=(n_clusters,) * 2)
+    order, parent = breadth_first_order(tree, root, directed=False, return_predecessors=True)
+    # first cluster off the trunk above each cluster (-1 on the trunk);
+    # breadth first, a parent comes before its children
     limb = -np.ones(n_clusters, np.int64)
-    for u in order:
+    for u in order.tolist():
         p = int(parent[u])
         if central[u] or p < 0:
             continue
@@ -313,15 +303,11 @@ def _mirrored_limbs_share_a_parent(
     def w(x: int, y: int) -> float:
         return weight.get((min(x, y), max(x, y)), 0.0)
 
-    pairs = set()
-    for a in range(labels.shape[0]):
-        t = int(twins[a])
-        if t < 0 or t == a:
-            continue
-        la, lt = int(limb[labels[a]]), int(limb[labels[t]])
-        if la >= 0 and lt >= 0 and la != lt:
-            pairs.add((min(la, lt), max(la, lt)))
-    for x, y in sorted(pairs):
+    node = np.flatnonzero((twins >= 0) & (twins != np.arange(labels.shape[0])))
+    la, lt = limb[labels[node]], limb[labels[twins[node]]]
+    keep = (la >= 0) & (lt >= 0) & (la != lt)
+    pairs = np.unique(np.c_[np.minimum(la, lt), np.maximum(la, lt)][keep], axis=0)
+    for x, y in pairs.tolist():
         px, py = int(parent[x]), int(parent[y])
         if px == py:
             continue
